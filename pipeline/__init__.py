@@ -1,0 +1,1 @@
+"""The top floor: command line, orchestration, batch and plugins. No stage imports it."""

@@ -1,0 +1,5 @@
+import sys
+
+from mpeg4face.pipeline.cli import main
+
+sys.exit(main())

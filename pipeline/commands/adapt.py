@@ -1,0 +1,9 @@
+"""``mpeg4face adapt ...`` subcommands."""
+
+from __future__ import annotations
+
+import argparse
+
+
+def register(sub: argparse._SubParsersAction) -> None:
+    """Add this module's subcommands to ``sub``."""

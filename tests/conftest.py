@@ -1,0 +1,28 @@
+"""Shared fixtures. ``--data`` (or MPEG4FACE_DATA) points at ../shared/data; tests that need it
+skip cleanly when it is absent."""
+
+from __future__ import annotations
+
+import os
+from pathlib import Path
+
+import pytest
+
+REPO = Path(__file__).resolve().parents[1]
+
+
+def pytest_addoption(parser: pytest.Parser) -> None:
+    parser.addoption(
+        "--data",
+        default=os.environ.get("MPEG4FACE_DATA", str(REPO.parent / "shared" / "data")),
+        help="the shared test data folder (default ../shared/data)",
+    )
+
+
+@pytest.fixture(scope="session")
+def shared_data(request: pytest.FixtureRequest) -> Path:
+    """The shared data folder; skips the test when it is absent."""
+    path = Path(request.config.getoption("--data"))
+    if not path.is_dir():
+        pytest.skip(f"shared data not found at {path} (pass --data DIR)")
+    return path
