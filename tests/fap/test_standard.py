@@ -1,0 +1,94 @@
+import numpy as np
+import pytest
+
+from mpeg4face.fap import standard
+from mpeg4face.fap.fapu import AU_RAD, FAPU, compute_fapu
+from mpeg4face.fap.errors import InputError
+
+
+def test_table_has_68_faps_in_order():
+    assert [f.number for f in standard.FAPS] == list(range(1, 69))
+    assert standard.fap(3).name == "open_jaw"
+    assert standard.fap_by_name("head_yaw").number == 49
+
+
+def test_unidirectional_faps_are_the_standards_five():
+    assert standard.UNIDIRECTIONAL == (3, 14, 41, 42, 47)
+    assert standard.fap(3).usual_min == 0
+    assert standard.fap(4).usual_min == -1200
+
+
+def test_units_match_the_standard():
+    units = {f.number: f.fapu for f in standard.FAPS}
+    assert units[19] == "IRISD"  # not MNS, as Xface's bug would have it
+    assert {units[n] for n in range(48, 51)} == {"AU"}
+    assert {units[n] for n in (6, 7, 15, 43, 45, 53, 54)} == {"MW"}
+    assert units[1] is None and units[2] is None
+
+
+def test_directions_follow_mpeg4_axes():
+    np.testing.assert_array_equal(standard.fap(3).direction, (0, -1, 0))  # jaw opens down
+    np.testing.assert_array_equal(standard.fap(6).direction, (1, 0, 0))  # left = +x
+    np.testing.assert_array_equal(standard.fap(7).direction, (-1, 0, 0))
+    np.testing.assert_array_equal(standard.fap(14).direction, (0, 0, 1))
+    np.testing.assert_array_equal(standard.fap(49).direction, (0, 1, 0))  # yaw about y
+
+
+def test_groups_partition_the_faps():
+    covered = [n for lo, hi in standard.FAP_GROUPS.values() for n in range(lo, hi + 1)]
+    assert covered == list(range(1, 69))
+    for f in standard.FAPS:
+        lo, hi = standard.FAP_GROUPS[f.group]
+        assert lo <= f.number <= hi
+
+
+def test_visemes_and_expressions():
+    assert len(standard.VISEMES) == 15
+    assert standard.VISEMES[1].phonemes == ("p", "b", "m")
+    assert [v.name for v in standard.VISEMES][10:] == ["aa", "E", "ih", "oh", "ou"]
+    assert [e.name for e in standard.EXPRESSIONS] == [
+        "neutral", "joy", "sadness", "anger", "fear", "disgust", "surprise"]
+
+
+def test_feature_point_ids():
+    assert len(standard.FEATURE_POINTS) == 84
+    assert "2.14" in standard.FEATURE_POINTS and "11.6" in standard.FEATURE_POINTS
+
+
+def _positions():
+    return {
+        "3.1": (31.5, 16, 73), "3.3": (31.5, 6, 73),
+        "3.2": (-31.5, 16, 73), "3.4": (-31.5, 6, 73),
+        "3.5": (31.5, 11, 72), "3.6": (-31.5, 11, 72),
+        "9.15": (0, -35, 85), "2.2": (0, -57, 84),
+        "8.3": (25.5, -57, 70), "8.4": (-25.5, -57, 70),
+    }
+
+
+def test_compute_fapu_from_feature_points():
+    fapu = compute_fapu({k: np.array(v, float) for k, v in _positions().items()})
+    assert fapu.es0 == pytest.approx(63.0)
+    assert fapu.irisd0 == pytest.approx(10.0)
+    assert fapu.ens0 == pytest.approx(46.0)
+    assert fapu.mns0 == pytest.approx(22.0)
+    assert fapu.mw0 == pytest.approx(51.0)
+    assert fapu.mns == pytest.approx(22.0 / 1024)
+    assert fapu.unit("AU") == AU_RAD == 1e-5
+    assert fapu.unit("mw") == pytest.approx(51.0 / 1024)
+
+
+def test_compute_fapu_errors():
+    pos = _positions()
+    del pos["9.15"]
+    with pytest.raises(InputError, match="9.15 are missing"):
+        compute_fapu(pos)
+    pos = _positions()
+    pos["3.1"], pos["3.3"] = pos["3.3"], pos["3.1"]
+    pos["3.2"], pos["3.4"] = pos["3.4"], pos["3.2"]
+    with pytest.raises(InputError, match="IRISD0 is not positive"):
+        compute_fapu(pos)
+
+
+def test_fapu_unknown_name():
+    with pytest.raises(KeyError, match="unknown FAPU"):
+        FAPU(1, 1, 1, 1, 1).unit("XX")
