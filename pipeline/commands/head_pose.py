@@ -1,9 +1,245 @@
-"""``mpeg4face head pose``."""
+"""``mpeg4face head pose``: render the generic head holding FAPs at chosen values.
+
+Each FAPSPEC gives one image (per view): ``3=600`` opens the jaw, ``23=20000`` turns the eyes,
+``3=600,4=-100`` combines FAPs in one image. A FAP may be named by number or by its standard
+name (``open_jaw=600``); ``expression=joy`` (optionally ``expression=joy:32``, intensity 0-63)
+and ``viseme=aa`` (or ``viseme=10``) expand FAP 2 / FAP 1 into their low-level targets.
+
+Files: ``fap03_600.png``, ``fap03_600_fap04_m100.png`` (``m`` = minus), ``expression_joy.png``;
+with several views or a view other than the front, ``<stem>_<view>.png``
+(``fap03_600_yaw_p10.png``).
+"""
 
 from __future__ import annotations
 
 import argparse
+import warnings
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+from mpeg4face.fap.errors import InputError
+from mpeg4face.pipeline.output import add_json_flag, emit
+
+
+@dataclass(frozen=True)
+class PoseSpec:
+    """One parsed FAPSPEC: the low-level FAP values (68,) and the file stem."""
+
+    text: str
+    values: np.ndarray
+    stem: str
+
+
+def _number(text: str, spec: str) -> int:
+    try:
+        return int(text)
+    except ValueError:
+        raise InputError(
+            f"FAPSPEC {spec!r}: {text!r} is not an integer value; FAP values are integers in "
+            "FAPU (AU = 1e-5 rad for rotations), e.g. 3=600"
+        ) from None
+
+
+def _fap_number(key: str, spec: str) -> int:
+    from mpeg4face.fap.standard import fap_by_name
+
+    if key.isdigit():
+        number = int(key)
+        if not 1 <= number <= 68:
+            raise InputError(f"FAPSPEC {spec!r}: FAP numbers run from 1 to 68, got {number}")
+        return number
+    try:
+        return fap_by_name(key).number
+    except KeyError:
+        raise InputError(
+            f"FAPSPEC {spec!r}: unknown FAP {key!r}; use a number 3-68 or a standard name "
+            "such as open_jaw, or expression=NAME / viseme=NAME"
+        ) from None
+
+
+def _high_level(kind: str, arg: str, spec: str) -> tuple[np.ndarray, str]:
+    from mpeg4face.fap.standard import EXPRESSIONS, VISEMES
+
+    table = EXPRESSIONS if kind == "expression" else VISEMES
+    name, _, level = arg.partition(":")
+    by_name = {t.name.lower(): t.number for t in table}
+    key = name.strip().lower()
+    if key.isdigit() and int(key) < len(table):
+        number = int(key)
+    elif key in by_name:
+        number = by_name[key]
+    else:
+        raise InputError(
+            f"FAPSPEC {spec!r}: unknown {kind} {name!r}; use one of "
+            f"{', '.join(t.name for t in table)} (or its number)"
+        )
+    amount = 63 if not level else _number(level, spec)
+    if not 0 <= amount <= 63:
+        raise InputError(f"FAPSPEC {spec!r}: {kind} intensity runs from 0 to 63, got {amount}")
+    if kind == "expression":
+        from mpeg4face.fap.expressions import expression_values
+
+        values = expression_values(np.array([[number, amount, 0, 0, 0, 0]]))[0]
+    else:
+        from mpeg4face.fap.fat import blend_visemes
+        from mpeg4face.fap.phonemes import viseme_targets
+
+        targets = np.zeros((15, 68))
+        for v, faps in viseme_targets().items():
+            for f, x in faps.items():
+                targets[v, f - 1] = x
+        values = blend_visemes(np.array([[number, 0, amount, 0]]), targets)[0]
+    stem = f"{kind}_{table[number].name}" + ("" if amount == 63 else f"_{amount}")
+    return values, stem
+
+
+def parse_pose_spec(spec: str) -> PoseSpec:
+    """Parse ``"3=600,4=-100"`` (or ``open_jaw=600``, ``expression=joy``) into FAP values."""
+    values = np.zeros(68, dtype=np.float64)
+    stems = []
+    items = [s.strip() for s in spec.split(",") if s.strip()]
+    if not items:
+        raise InputError(f"empty FAPSPEC {spec!r}: write FAP=VALUE, e.g. 3=600")
+    for item in items:
+        key, sep, value = item.partition("=")
+        key = key.strip().lower()
+        if not sep or not key or not value.strip():
+            raise InputError(
+                f"FAPSPEC {spec!r}: {item!r} is not FAP=VALUE; write e.g. 3=600 or "
+                "open_jaw=600,4=-100"
+            )
+        if key in ("expression", "viseme", "2", "1"):
+            kind = {"2": "expression", "1": "viseme"}.get(key, key)
+            high, stem = _high_level(kind, value.strip(), spec)
+            values += high
+            stems.append(stem)
+            continue
+        number = _fap_number(key, spec)
+        v = _number(value.strip(), spec)
+        values[number - 1] += v
+        stems.append(f"fap{number:02d}_{'m' if v < 0 else ''}{abs(v)}")
+    return PoseSpec(text=spec, values=values, stem="_".join(stems))
+
+
+def _views(text: str | None):
+    from mpeg4face.render.views import DEFAULT_VIEWS
+
+    if not text:
+        return (DEFAULT_VIEWS[0],)
+    by_key = {}
+    for view in DEFAULT_VIEWS:
+        by_key[view.name] = view
+        by_key[view.stem] = view
+    chosen = []
+    for key in (k.strip() for k in text.split(",") if k.strip()):
+        if key not in by_key:
+            raise InputError(
+                f"unknown view {key!r} in --views; use any of "
+                f"{', '.join(v.stem for v in DEFAULT_VIEWS)}"
+            )
+        if by_key[key] not in chosen:
+            chosen.append(by_key[key])
+    if not chosen:
+        raise InputError("--views is empty; give e.g. --views front,yaw_p10")
+    return tuple(chosen)
+
+
+def _check_supported(spec: PoseSpec, table) -> None:
+    from mpeg4face.fap.standard import FAPS
+
+    unsupported = table.unsupported_faps
+    for k in np.flatnonzero(spec.values):
+        number = int(k) + 1
+        if number in unsupported:
+            raise InputError(
+                f"FAPSPEC {spec.text!r}: FAP {number} ({FAPS[k].name}) is not supported by the "
+                f"generic head: {unsupported[number]}"
+            )
+        fap = FAPS[k]
+        if not fap.usual_min <= spec.values[k] <= fap.usual_max:
+            warnings.warn(
+                f"FAP {number} ({fap.name}) = {spec.values[k]:g} is outside its usual range "
+                f"{fap.usual_min}..{fap.usual_max}",
+                stacklevel=2,
+            )
+
+
+def pose_images(specs: list[PoseSpec], *, size: int, views) -> list[tuple[str, np.ndarray]]:
+    """(file name, (size, size, 3) uint8 image) for every spec and view, on the generic head."""
+    from mpeg4face.assets.build_fat import load_generic_fat
+    from mpeg4face.assets.head import load_generic_head
+    from mpeg4face.fap.fat import HeadDeformer
+    from mpeg4face.render.views import render_head_view_set
+
+    head = load_generic_head()
+    table = load_generic_fat()
+    for spec in specs:
+        _check_supported(spec, table)
+    deformer = HeadDeformer(head.vertices, head.fapu(), table, pivots=head.pivots)
+    frames = deformer(np.stack([s.values for s in specs]))
+    images = []
+    only_front = len(views) == 1 and views[0].stem == "front"
+    for spec, vertices in zip(specs, frames, strict=True):
+        posed = head.with_vertices(vertices)
+        rendered = render_head_view_set(posed, size=size, views=views)
+        for view in views:
+            name = spec.stem + ("" if only_front else f"_{view.stem}") + ".png"
+            images.append((name, rendered.images[view.name]))
+    return images
+
+
+def run(args: argparse.Namespace) -> int:
+    import cv2
+    from mpeg4face.fap.atomic import atomic_directory
+
+    if args.size < 16 or args.size > 4096:
+        raise InputError(f"--size must be 16..4096 pixels, got {args.size}")
+    specs = [parse_pose_spec(s) for s in args.specs]
+    stems = [s.stem for s in specs]
+    if len(set(stems)) != len(stems):
+        raise InputError(f"the same FAPSPEC is given twice: {stems}; give each pose once")
+    views = _views(args.views)
+    images = pose_images(specs, size=args.size, views=views)
+    out = Path(args.output)
+    written = []
+    with atomic_directory(out) as tmp:
+        for name, image in images:
+            if not cv2.imwrite(str(tmp / name), np.ascontiguousarray(image[:, :, ::-1])):
+                raise OSError(f"could not write {tmp / name}")
+            written.append(str(out / name))
+    report = {
+        "output": str(out),
+        "size": args.size,
+        "views": [v.stem for v in views],
+        "poses": [{"spec": s.text, "stem": s.stem} for s in specs],
+        "files": written,
+    }
+    emit(report, args, lambda r: "\n".join(r["files"]))
+    return 0
 
 
 def register(sub: argparse._SubParsersAction) -> None:
     """Add ``head pose`` to the ``head`` subparsers."""
+    parser = sub.add_parser(
+        "pose",
+        help="render the generic head holding FAPs at chosen values",
+        description=__doc__.split("\n\n", 1)[1] if __doc__ else None,
+        formatter_class=argparse.RawDescriptionHelpFormatter,
+    )
+    parser.add_argument(
+        "specs",
+        nargs="+",
+        metavar="FAPSPEC",
+        help="FAP=VALUE[,FAP=VALUE...], e.g. 3=600 or open_jaw=600,4=-100 or expression=joy",
+    )
+    parser.add_argument("-o", "--output", required=True, metavar="DIR", help="output folder")
+    parser.add_argument("--size", type=int, default=512, help="image size in pixels (512)")
+    parser.add_argument(
+        "--views",
+        default=None,
+        help="comma-separated views: front (default), yaw_p10, yaw_m10, pitch_p5, pitch_m5, "
+        "profile, back",
+    )
+    add_json_flag(parser)
+    parser.set_defaults(func=run)

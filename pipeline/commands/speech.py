@@ -1,9 +1,252 @@
-"""``mpeg4face speech ...`` subcommands."""
+"""``mpeg4face speak`` and ``mpeg4face visemes-to-fap``: from a script or a TTS viseme file
+to a FAP stream.
+
+``mpeg4face speak "text" -o OUTDIR [--voice en-us] [--rate 175] [--fps 25]`` synthesises the
+text with eSpeak NG (offline, through ``espeakng-loader``'s library) and writes, atomically:
+
+* ``speech.wav``: mono 16-bit PCM at 22050 Hz;
+* ``phonemes.json``: the IPA phonemes with start/end ms, aligned to the wav
+  (schema in :func:`mpeg4face.fap.tts.write_phonemes_json`);
+* ``visemes.json``: the MPEG-4 visemes (our viseme JSON, below);
+* ``speech.fap``: FAP 1 (viseme select/blend) plus the jaw and lip FAPs, as long as the audio
+  (within one frame).
+
+``mpeg4face visemes-to-fap FILE [--format NAME] [--fps 25] [--audio WAV] -o OUT.fap`` turns a
+viseme or phoneme timing file (Polly, Azure/SAPI, Oculus, Rhubarb, TextGrid, Papagayo, MOHO,
+eSpeak events, our JSON; ``--list-formats``) into a ``.fap``; ``--audio`` makes the stream
+exactly as long as the recording.
+
+Our viseme JSON (``visemes.json``, version 1)::
+
+    {
+      "format": "mpeg4face-visemes",
+      "version": 1,
+      "source": "eSpeak NG 1.52.0, voice en-us, rate 175: Mary had a little lamb.",
+      "duration_ms": 1219,
+      "segments": [
+        {"start_ms": 0, "end_ms": 84, "viseme": 1, "name": "PP", "label": "m"},
+        {"start_ms": 84, "end_ms": 200, "viseme": 11, "name": "E", "label": "ˈɛ"}
+      ],
+      "phonemes": [{"phoneme": "m", "start_ms": 0, "end_ms": 84}]
+    }
+
+``segments``: time-ordered, non-overlapping, integer ms with ``start_ms < end_ms``; ``viseme`` is
+the MPEG-4 viseme 0-14 (FAP 1 viseme_select) and ``name`` its name (sil PP FF TH DD kk CH SS nn
+RR aa E ih oh ou, informative); ``label`` is the original phoneme or vendor symbol (a diphthong
+appears as two consecutive segments with the same label). Time no segment covers is silence.
+``duration_ms`` (optional) is the audio's length; ``phonemes`` (optional) the timed phoneme
+track the visemes came from. Read it back with ``visemes-to-fap visemes.json``.
+"""
 
 from __future__ import annotations
 
 import argparse
+from pathlib import Path
+
+from mpeg4face.fap.errors import InputError
+from mpeg4face.pipeline.output import add_json_flag, emit
+
+OUTPUT_FILES = ("speech.wav", "phonemes.json", "visemes.json", "speech.fap")
 
 
 def register(sub: argparse._SubParsersAction) -> None:
-    """Add this module's subcommands to ``sub``."""
+    """Add ``speak`` and ``visemes-to-fap``."""
+    from mpeg4face.fap import tts
+    from mpeg4face.fap.fapfile import DIALECTS
+
+    p = sub.add_parser(
+        "speak",
+        help="text -> speech.wav, phonemes.json, visemes.json and speech.fap (eSpeak NG)",
+        description="Synthesise TEXT offline with eSpeak NG and write the audio, its phonemes "
+        "and visemes, and a FAP stream (FAP 1 + jaw/lip FAPs) of the same length.",
+    )
+    p.add_argument("text", nargs="?", help="what to say (or use --text-file)")
+    p.add_argument("--text-file", type=Path, help="read the text from this UTF-8 file")
+    p.add_argument("-o", "--out", type=Path, help="output folder")
+    p.add_argument("--voice", default=tts.DEFAULT_VOICE, help="eSpeak voice or language (en-us)")
+    p.add_argument(
+        "--rate", type=int, default=tts.RATE_DEFAULT,
+        help=f"words per minute, {tts.RATE_MIN}-{tts.RATE_MAX} (default {tts.RATE_DEFAULT})",
+    )
+    p.add_argument("--fps", type=float, default=25.0, help="FAP frame rate (default 25)")
+    p.add_argument("--dialect", choices=DIALECTS, default="xface", help=".fap dialect")
+    p.add_argument("--list-voices", action="store_true", help="list the voices and exit")
+    add_json_flag(p)
+    p.set_defaults(func=_speak)
+
+    q = sub.add_parser(
+        "visemes-to-fap",
+        help="a viseme/phoneme timing file (Polly, Rhubarb, TextGrid, ...) -> .fap",
+        description="Turn a TTS viseme or phoneme timing file into a FAP stream.",
+    )
+    q.add_argument("file", nargs="?", type=Path, help="the viseme or phoneme timing file")
+    q.add_argument("--format", help="reader name (default: detect); see --list-formats")
+    q.add_argument("--fps", type=float, default=25.0, help="FAP frame rate (default 25)")
+    q.add_argument("--audio", type=Path, help="wav whose duration the stream must have")
+    q.add_argument("-o", "--out", type=Path, help="the .fap file to write")
+    q.add_argument("--dialect", choices=DIALECTS, default="xface", help=".fap dialect")
+    q.add_argument("--list-formats", action="store_true", help="list the readers and exit")
+    add_json_flag(q)
+    q.set_defaults(func=_visemes_to_fap)
+
+
+def _check_fps(fps: float) -> None:
+    if not (fps > 0 and fps <= 1000):
+        raise InputError(f"--fps {fps} must be in (0, 1000]")
+
+
+def _read_text_arg(args: argparse.Namespace) -> str:
+    if args.text is not None and args.text_file is not None:
+        raise InputError("give the text either as an argument or with --text-file, not both")
+    if args.text_file is not None:
+        try:
+            text = args.text_file.read_text(encoding="utf-8")
+        except OSError as error:
+            raise InputError(f"cannot read the text file: {error.strerror}", path=args.text_file) from None
+        except UnicodeDecodeError:
+            raise InputError("the text file is not UTF-8", path=args.text_file) from None
+        if not text.strip():
+            raise InputError("the text file is empty; put the script in it", path=args.text_file)
+        return text
+    if args.text is None or not args.text.strip():
+        raise InputError("the text is empty; give something to say (TEXT or --text-file)")
+    return args.text
+
+
+def _speak(args: argparse.Namespace) -> int:
+    from mpeg4face.fap import tts
+
+    if args.list_voices:
+        voices = tts.list_voices()
+        report = {
+            "engine": f"eSpeak NG {tts.engine_version()}",
+            "voices": [
+                {"languages": list(v.languages), "name": v.name, "identifier": v.identifier}
+                for v in voices
+            ],
+        }
+        emit(report, args, _voices_text)
+        return 0
+    if args.out is None:
+        raise InputError("no output folder; add -o OUTDIR")
+    _check_fps(args.fps)
+    text = _read_text_arg(args)
+    report = speak_to_folder(
+        text, args.out, voice=args.voice, rate=args.rate, fps=args.fps, dialect=args.dialect
+    )
+    emit(report, args, _speak_text)
+    return 0
+
+
+def speak_to_folder(
+    text: str, out: Path, *, voice: str, rate: int, fps: float, dialect: str = "xface"
+) -> dict:
+    """Synthesise ``text`` and write :data:`OUTPUT_FILES` into ``out`` atomically; a report."""
+    from mpeg4face.fap import tts
+    from mpeg4face.fap.atomic import atomic_directory
+    from mpeg4face.fap.coarticulation import visemes_to_faps
+    from mpeg4face.fap.fapfile import write_fap
+    from mpeg4face.fap.visemes.ours import write_visemes_json
+
+    speech = tts.synthesize(text, voice=voice, rate=rate)
+    track = tts.speech_to_track(speech)
+    stream = visemes_to_faps(track, fps=fps, duration_ms=speech.duration_ms, name="speech")
+    with atomic_directory(out) as tmp:
+        tts.write_wav(speech, tmp / "speech.wav")
+        tts.write_phonemes_json(speech, tmp / "phonemes.json")
+        write_visemes_json(track, tmp / "visemes.json")
+        write_fap(stream, tmp / "speech.fap", dialect=dialect)
+    return {
+        "out": str(out),
+        "files": list(OUTPUT_FILES),
+        "engine": speech.engine,
+        "voice": voice,
+        "rate": rate,
+        "audio_ms": speech.duration_ms,
+        "phonemes": len(speech.phonemes),
+        "segments": len(track.segments),
+        "fps": fps,
+        "frames": stream.n_frames,
+        "fap_ms": stream.duration_ms,
+    }
+
+
+def _speak_text(r: dict) -> str:
+    return (
+        f"wrote {', '.join(r['files'])} to {r['out']}\n"
+        f"{r['engine']}, voice {r['voice']}, rate {r['rate']}: {r['audio_ms']} ms of audio, "
+        f"{r['phonemes']} phonemes, {r['segments']} viseme segments, "
+        f"{r['frames']} frames at {r['fps']:g} fps ({r['fap_ms']} ms)"
+    )
+
+
+def _voices_text(r: dict) -> str:
+    lines = [f"{r['engine']}: {len(r['voices'])} voices (use --voice LANGUAGE)"]
+    for v in r["voices"]:
+        lines.append(f"  {','.join(v['languages']):<16} {v['name']:<32} {v['identifier']}")
+    return "\n".join(lines)
+
+
+def audio_duration_ms(path: Path) -> int:
+    """Duration of an audio file in integer ms; InputError if it cannot be read."""
+    import soundfile
+
+    try:
+        info = soundfile.info(str(path))
+    except Exception as error:  # soundfile raises RuntimeError/LibsndfileError
+        raise InputError(f"cannot read the audio file ({error})", path=path) from None
+    if info.samplerate <= 0:
+        raise InputError("the audio file has no sample rate", path=path)
+    return int(round(1000.0 * info.frames / info.samplerate))
+
+
+def _visemes_to_fap(args: argparse.Namespace) -> int:
+    from mpeg4face.fap.coarticulation import visemes_to_faps
+    from mpeg4face.fap.fapfile import write_fap
+    from mpeg4face.fap.visemes import read_visemes, readers
+
+    if args.list_formats:
+        report = {
+            "formats": [
+                {"name": r.name, "suffixes": list(r.suffixes), "description": r.description}
+                for r in readers().values()
+            ]
+        }
+        emit(report, args, _formats_text)
+        return 0
+    if args.file is None:
+        raise InputError("no input file; give FILE (see --list-formats)")
+    if args.out is None:
+        raise InputError("no output file; add -o OUT.fap")
+    _check_fps(args.fps)
+    track = read_visemes(args.file, format=args.format)
+    if not track.segments:
+        raise InputError("the file has no visemes", path=args.file)
+    duration = audio_duration_ms(args.audio) if args.audio is not None else track.end_ms
+    stream = visemes_to_faps(track, fps=args.fps, duration_ms=duration, name=args.file.stem)
+    write_fap(stream, args.out, dialect=args.dialect)
+    report = {
+        "input": str(args.file),
+        "source": track.source,
+        "segments": len(track.segments),
+        "out": str(args.out),
+        "fps": args.fps,
+        "frames": stream.n_frames,
+        "duration_ms": stream.duration_ms,
+    }
+    emit(report, args, _v2f_text)
+    return 0
+
+
+def _formats_text(r: dict) -> str:
+    lines = ["viseme formats (--format NAME):"]
+    for f in r["formats"]:
+        lines.append(f"  {f['name']:<14} {' '.join(f['suffixes']):<24} {f['description']}")
+    return "\n".join(lines)
+
+
+def _v2f_text(r: dict) -> str:
+    return (
+        f"wrote {r['out']}: {r['frames']} frames at {r['fps']:g} fps ({r['duration_ms']} ms) "
+        f"from {r['segments']} viseme segments of {r['input']}"
+    )

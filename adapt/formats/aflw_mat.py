@@ -1,0 +1,51 @@
+"""AFLW / AFLW2000-3D MATLAB ``.mat`` files with 21 landmarks.
+
+The variable ``pt2d`` holds the 21 AFLW points as 2x21 (or 21x2) pixels; an unseen point has
+x = -1 (AFLW2000-3D also writes y = image height + 2 there), and such points are dropped. The
+21 points map to MPEG-4 feature points through :data:`mpeg4face.adapt.mappings.AFLW21_TO_FP`.
+MATLAB files use 1-based pixel indices, but AFLW's ``pt2d`` matches the photo within a pixel as
+stored; it is taken as is.
+"""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import numpy as np
+
+from ...fap.errors import InputError
+from ..mappings import aflw21_to_feature_points
+from ..points import FeaturePoints
+
+
+def read_aflw_pt2d(path: str | Path) -> tuple[np.ndarray, np.ndarray]:
+    """(21, 2) float64 pixels and (21,) bool visibility from an AFLW ``.mat`` file."""
+    import scipy.io
+    from scipy.io.matlab import MatReadError
+
+    path = Path(path)
+    try:
+        data = scipy.io.loadmat(path)
+    except (MatReadError, ValueError, TypeError, OSError, IndexError, NotImplementedError) as e:
+        raise InputError(f"cannot read the MATLAB file: {e}", path=path) from e
+    if "pt2d" not in data:
+        names = ", ".join(k for k in data if not k.startswith("__"))
+        raise InputError(f"no variable 'pt2d' (AFLW 21 points); the file has: {names}", path=path)
+    pt = np.asarray(data["pt2d"], dtype=np.float64)
+    if pt.shape == (2, 21):
+        pt = pt.T
+    if pt.shape != (21, 2):
+        raise InputError(f"pt2d has shape {pt.shape}; expected 2x21 or 21x2", path=path)
+    visible = np.isfinite(pt).all(axis=1) & (pt[:, 0] >= 0) & (pt[:, 1] >= 0)
+    return pt, visible
+
+
+def read_aflw_mat(
+    path: str | Path, *, image_size: tuple[int, int] | None = None
+) -> FeaturePoints:
+    """Feature points from an AFLW ``.mat`` (unseen points dropped; kept as aflw21.<n>)."""
+    pt, visible = read_aflw_pt2d(path)
+    if image_size is not None:
+        w, h = image_size
+        visible &= (pt[:, 0] <= w - 0.5 + 2) & (pt[:, 1] <= h - 0.5 + 2)
+    return aflw21_to_feature_points(pt, visible=visible, source=str(path), image_size=image_size)

@@ -1,0 +1,303 @@
+"""The photo as the head's texture (paper §4.iv), with a fill for what the photo cannot see.
+
+Each vertex's UV is its projection onto the photo by the calibrated camera, normalised the way
+OBJ and glTF-with-flipped-v expect: ``u = (x' + margin + 0.5) / W``, ``v = 1 - (y' + margin +
+0.5) / H`` for a texture of W x H pixels that is the photo with ``margin`` pixels added on every
+side (x', y' are photo pixels, (0, 0) the centre of the top-left pixel).
+
+The fill rule (what the back of the head, the backs of the ears and anything beyond the
+silhouette shows):
+
+1. **Facing.** ``facing = n . view`` with ``n`` the adapted mesh's area-weighted vertex normal
+   and ``view`` the unit vector from the vertex to the camera. A vertex with facing >=
+   :data:`FACING_PHOTO` takes the photo; facing <= :data:`FACING_FILL` takes the fill; between,
+   its UV blends (smoothstep) from the photo position to the fill position, so no triangle has a
+   hard seam.
+2. **Fill position.** Vertices that take the fill go to a ring around the face in the texture's
+   fill area, at radius :data:`RING_FACTOR` x the largest radius of the photo-textured region,
+   in a direction that is continuous over the whole back of the head: near the silhouette, the
+   vertex's own image direction from the face centre (so blend chords run radially outward,
+   never across the face); deeper behind, its angle about the axis from the nose tip to the neck
+   (that axis leaves the surface only at the face and at the open neck, so the angle has no
+   singular point on the back of the head, where a plain image direction would have one at the
+   back of the skull).
+3. **Fill colour.** Every texture pixel outside the photo-textured region (the rasterised
+   triangles whose three vertices take the photo fully, feathered by :data:`FEATHER_PX`) is
+   painted by its row: hair colour above the eye line, skin colour below the mouth line, a
+   linear blend between. The skin colour is the median of the cheek and forehead patches of the
+   photo, the hair colour the median of a patch above the hairline (11.1), both sampled at the
+   adapted head's projected feature points. Hence the back of the head shows hair, the neck
+   skin, and the backs of the ears a hair-to-skin blend.
+4. Parts named ``teeth*`` map to an ivory block and ``mouth*``/``tongue*`` to a dark-red block
+   in the texture's top-left corner (outside the ring, never sampled by anything else).
+"""
+
+from __future__ import annotations
+
+from collections.abc import Mapping, Sequence
+from dataclasses import dataclass
+
+import numpy as np
+
+from .camera import Camera
+
+#: Facing at and above which a vertex takes the photo only.
+FACING_PHOTO = 0.35
+#: Facing at and below which a vertex takes the fill only.
+FACING_FILL = 0.05
+#: Facing below which the ring direction turns fully from image direction to the axis angle.
+FACING_AXIS = -0.6
+#: Ring radius over the photo-textured region's largest radius from the face centre.
+RING_FACTOR = 1.12
+#: Feather width of the photo region's edge, pixels.
+FEATHER_PX = 3
+#: Smallest margin added around the photo, pixels.
+MIN_MARGIN_PX = 24
+
+TEETH_RGB = (232, 226, 210)
+CAVITY_RGB = (96, 34, 38)
+DEFAULT_HAIR_RGB = (60, 45, 35)
+_BLOCK = 8
+
+
+@dataclass(frozen=True, eq=False)
+class Texture:
+    """A head texture and its per-vertex UVs.
+
+    Attributes
+    ----------
+    image : (H, W, 3) uint8 RGB, the photo at ``(margin, margin)`` with the fill around it.
+    uv : (n, 2) float64 per-vertex texture coordinates in [0, 1] (v up, OBJ/glTF-flipped).
+    margin_px : pixels added on each side of the photo.
+    photo_weight : (n,) float64, 1 where a vertex takes the photo, 0 where it takes the fill.
+    skin_rgb, hair_rgb : the sampled fill colours.
+    """
+
+    image: np.ndarray
+    uv: np.ndarray
+    margin_px: int
+    photo_weight: np.ndarray
+    skin_rgb: tuple[int, int, int]
+    hair_rgb: tuple[int, int, int]
+
+    def pixels_of_uv(self, uv: np.ndarray) -> np.ndarray:
+        """(n, 2) photo pixels (x right, y down) of texture coordinates ``uv`` (n, 2)."""
+        h, w = self.image.shape[:2]
+        uv = np.asarray(uv, dtype=np.float64).reshape(-1, 2)
+        return np.column_stack(
+            [uv[:, 0] * w - 0.5 - self.margin_px, (1.0 - uv[:, 1]) * h - 0.5 - self.margin_px]
+        )
+
+
+def vertex_normals(vertices: np.ndarray, faces: np.ndarray) -> np.ndarray:
+    """(n, 3) unit area-weighted vertex normals (zero for vertices in no face)."""
+    v = np.asarray(vertices, dtype=np.float64)
+    f = np.asarray(faces, dtype=np.intp)
+    fn = np.cross(v[f[:, 1]] - v[f[:, 0]], v[f[:, 2]] - v[f[:, 0]])
+    n = np.zeros_like(v)
+    idx = f.ravel()
+    for c in range(3):
+        n[:, c] = np.bincount(idx, weights=np.repeat(fn[:, c], 3), minlength=len(v))
+    length = np.linalg.norm(n, axis=1, keepdims=True)
+    return np.divide(n, length, out=np.zeros_like(n), where=length > 0)
+
+
+def _smoothstep(x: np.ndarray, lo: float, hi: float) -> np.ndarray:
+    t = np.clip((x - lo) / (hi - lo), 0.0, 1.0)
+    return t * t * (3.0 - 2.0 * t)
+
+
+def _median_patch(photo: np.ndarray, centres: np.ndarray, radius: float) -> np.ndarray | None:
+    h, w = photo.shape[:2]
+    r = max(1, int(round(radius)))
+    samples = []
+    for cx, cy in np.asarray(centres, dtype=np.float64).reshape(-1, 2):
+        x0, x1 = int(round(cx)) - r, int(round(cx)) + r + 1
+        y0, y1 = int(round(cy)) - r, int(round(cy)) + r + 1
+        x0, y0, x1, y1 = max(x0, 0), max(y0, 0), min(x1, w), min(y1, h)
+        if x1 > x0 and y1 > y0:
+            samples.append(photo[y0:y1, x0:x1].reshape(-1, 3))
+    if not samples:
+        return None
+    return np.median(np.concatenate(samples), axis=0)
+
+
+def sample_fill_colours(
+    photo: np.ndarray, fp_px: Mapping[str, np.ndarray]
+) -> tuple[tuple[int, int, int], tuple[int, int, int]]:
+    """(skin, hair) RGB sampled from the photo at the projected feature points ``fp_px``.
+
+    Skin: median of patches on both cheeks (between the outer eye corner and the lip corner,
+    or 5.1/5.2 where present) and on the forehead (between the brows and the hairline).
+    Hair: median of a patch above the hairline 11.1, a third of the way to the top of the head
+    (11.4). Patch radius: 8 % of the outer eye corner distance.
+    """
+    p = {k: np.asarray(v, dtype=np.float64) for k, v in fp_px.items()}
+    eye = np.linalg.norm(p["3.7"] - p["3.12"]) if "3.7" in p and "3.12" in p else 60.0
+    rad = 0.08 * eye
+    skin_centres = []
+    for cheek, (a, b) in (("5.1", ("3.7", "8.3")), ("5.2", ("3.12", "8.4"))):
+        if cheek in p:
+            skin_centres.append(p[cheek])
+        elif a in p and b in p:
+            skin_centres.append(0.5 * (p[a] + p[b]))
+    if "11.1" in p and "4.1" in p and "4.2" in p:
+        skin_centres.append(0.5 * (p["11.1"] + 0.5 * (p["4.1"] + p["4.2"])))
+    skin = _median_patch(photo, np.array(skin_centres), rad) if skin_centres else None
+    if skin is None:
+        skin = np.median(photo.reshape(-1, 3), axis=0)
+    hair = None
+    if "11.1" in p:
+        top = p.get("11.4", p["11.1"] - np.array([0.0, eye]))
+        hair = _median_patch(photo, (p["11.1"] + (top - p["11.1"]) / 3.0)[None], 1.5 * rad)
+    if hair is None:
+        hair = np.array(DEFAULT_HAIR_RGB, dtype=np.float64)
+    to_rgb = lambda c: tuple(int(round(float(x))) for x in c)  # noqa: E731
+    return to_rgb(skin), to_rgb(hair)
+
+
+def build_texture(
+    vertices: np.ndarray,
+    faces: np.ndarray,
+    camera: Camera,
+    photo: np.ndarray,
+    fp_px: Mapping[str, np.ndarray],
+    *,
+    filled_faces: np.ndarray | None = None,
+    teeth_vertices: np.ndarray | None = None,
+    cavity_vertices: np.ndarray | None = None,
+    axis_points: Sequence[np.ndarray] | None = None,
+) -> Texture:
+    """Texture image and per-vertex UVs for the adapted head (rule in the module docstring).
+
+    Parameters
+    ----------
+    vertices : (n, 3) float64 adapted vertices, mm.
+    faces : (m, 3) int faces (all parts; normals are per part because parts share no vertex).
+    camera : the calibrated camera of the photo.
+    photo : (h, w, 3) uint8 RGB.
+    fp_px : feature point id -> (2,) projected pixels of the adapted head (colour sampling).
+    filled_faces : (m,) bool, faces that may open the photo region (default all but the
+        teeth/cavity faces).
+    teeth_vertices, cavity_vertices : (n,) bool masks of vertices mapped to the colour blocks.
+    axis_points : (front, neck) model points of the fill axis; default the nose tip (the most
+        forward vertex) and the centre of the lowest 5 % of the vertices.
+    """
+    import cv2
+
+    v = np.asarray(vertices, dtype=np.float64)
+    f = np.asarray(faces, dtype=np.intp)
+    n = len(v)
+    photo = np.ascontiguousarray(photo[..., :3], dtype=np.uint8)
+    h, w = photo.shape[:2]
+    teeth = np.zeros(n, bool) if teeth_vertices is None else np.asarray(teeth_vertices, bool)
+    cavity = np.zeros(n, bool) if cavity_vertices is None else np.asarray(cavity_vertices, bool)
+    blocked = teeth | cavity
+
+    proj = camera.project(v)
+    normals = vertex_normals(v, f)
+    facing = np.einsum("ij,ij->i", normals, camera.view_directions(v))
+    weight = _smoothstep(facing, FACING_FILL, FACING_PHOTO)
+    weight[blocked] = 0.0
+
+    open_v = ~blocked
+    photo_v = (weight >= 1.0) & open_v
+    centre = proj[photo_v].mean(axis=0) if photo_v.any() else proj[open_v].mean(axis=0)
+    radius = float(np.linalg.norm(proj[photo_v] - centre, axis=1).max()) if photo_v.any() else (
+        0.5 * min(w, h)
+    )
+    ring = RING_FACTOR * radius + 2.0
+
+    # ring direction: image direction near the silhouette, axis angle deeper behind
+    d_img = proj - centre
+    d_img /= np.maximum(np.linalg.norm(d_img, axis=1, keepdims=True), 1e-9)
+    if axis_points is None:
+        front = v[open_v][np.argmax(v[open_v, 2])]
+        low = v[open_v][v[open_v, 1] <= np.quantile(v[open_v, 1], 0.05)]
+        neck = low.mean(axis=0)
+    else:
+        front, neck = (np.asarray(p, dtype=np.float64).reshape(3) for p in axis_points)
+    a = neck - front
+    a /= np.linalg.norm(a)
+    e1 = np.array([1.0, 0.0, 0.0])
+    e1 = e1 - a * (a @ e1)
+    e1 /= np.linalg.norm(e1)
+    e2 = np.cross(e1, a)
+    if e2[1] < 0:  # image up (model +y) must be +e2
+        e2 = -e2
+    rel = v - front
+    d_axis = np.column_stack([rel @ e1, -(rel @ e2)])  # image axes: y down
+    d_axis /= np.maximum(np.linalg.norm(d_axis, axis=1, keepdims=True), 1e-9)
+    beta = _smoothstep(facing, FACING_AXIS, FACING_FILL)[:, None]
+    d = beta * d_img + (1.0 - beta) * d_axis
+    d /= np.maximum(np.linalg.norm(d, axis=1, keepdims=True), 1e-9)
+    fill_px = centre + ring * d
+
+    uv_px = weight[:, None] * proj + (1.0 - weight[:, None]) * fill_px
+
+    # texture size: the photo plus a margin that holds the ring
+    lo = np.minimum(uv_px.min(axis=0), centre - ring) - 4.0
+    hi = np.maximum(uv_px.max(axis=0), centre + ring) + 4.0
+    need = max(-lo[0], -lo[1], hi[0] - (w - 1), hi[1] - (h - 1), 0.0)
+    margin = int(np.ceil(max(need, MIN_MARGIN_PX)))
+    big_h, big_w = h + 2 * margin, w + 2 * margin
+
+    # colour blocks in the top-left corner (outside the ring by construction of the margin)
+    teeth_px = np.array([_BLOCK / 2 - margin, _BLOCK / 2 - margin]) - 0.5
+    cavity_px = teeth_px + np.array([_BLOCK, 0.0])
+    uv_px[teeth] = teeth_px
+    uv_px[cavity] = cavity_px
+
+    # fill colours and the texture image
+    skin, hair = sample_fill_colours(photo, fp_px)
+    rows = np.arange(big_h, dtype=np.float64) - margin
+    y_eye = _mean_y(fp_px, ("3.7", "3.12"), default=0.4 * h)
+    y_mouth = _mean_y(fp_px, ("8.3", "8.4"), default=0.7 * h)
+    t = np.clip((rows - y_eye) / max(y_mouth - y_eye, 1.0), 0.0, 1.0)[:, None]
+    fill_rows = (1.0 - t) * np.array(hair, float) + t * np.array(skin, float)
+    column = np.clip(np.round(fill_rows), 0, 255).astype(np.uint8)[:, None, :]
+    image = cv2.resize(column, (big_w, big_h), interpolation=cv2.INTER_NEAREST)
+
+    if filled_faces is None:
+        filled_faces = ~blocked[f].any(axis=1)
+    tri = f[np.asarray(filled_faces, bool) & photo_v[f].all(axis=1)]
+    if len(tri):
+        # the photo region: rasterise the photo-only triangles, feather, blend inside its box
+        tri_px = proj[tri] + margin
+        pad = FEATHER_PX + 2
+        x0 = int(max(np.floor(tri_px[..., 0].min()) - pad, margin))
+        y0 = int(max(np.floor(tri_px[..., 1].min()) - pad, margin))
+        x1 = int(min(np.ceil(tri_px[..., 0].max()) + pad + 1, margin + w))
+        y1 = int(min(np.ceil(tri_px[..., 1].max()) + pad + 1, margin + h))
+        if x1 > x0 and y1 > y0:
+            shift = 2
+            mask = np.zeros((y1 - y0, x1 - x0), np.uint8)
+            pts = np.round((tri_px - [x0, y0]) * (1 << shift)).astype(np.int32)
+            cv2.fillPoly(mask, list(pts.reshape(-1, 3, 1, 2)), 255, lineType=cv2.LINE_8,
+                         shift=shift)
+            alpha = mask.astype(np.float32) * np.float32(1.0 / 255.0)
+            if FEATHER_PX > 0:
+                k = 2 * FEATHER_PX + 1
+                alpha = cv2.GaussianBlur(alpha, (k, k), 0) * (mask > 0)
+            crop = photo[y0 - margin : y1 - margin, x0 - margin : x1 - margin]
+            fill = image[y0:y1, x0:x1]
+            image[y0:y1, x0:x1] = cv2.blendLinear(
+                np.ascontiguousarray(crop), np.ascontiguousarray(fill), alpha,
+                np.float32(1.0) - alpha,
+            )
+    image[:_BLOCK, :_BLOCK] = TEETH_RGB
+    image[:_BLOCK, _BLOCK : 2 * _BLOCK] = CAVITY_RGB
+
+    uv = np.column_stack(
+        [(uv_px[:, 0] + margin + 0.5) / big_w, 1.0 - (uv_px[:, 1] + margin + 0.5) / big_h]
+    )
+    uv = np.clip(uv, 0.0, 1.0)
+    uv.setflags(write=False)
+    image.setflags(write=False)
+    weight.setflags(write=False)
+    return Texture(image, uv, margin, weight, skin, hair)
+
+
+def _mean_y(fp_px: Mapping[str, np.ndarray], ids: tuple[str, ...], *, default: float) -> float:
+    ys = [float(np.asarray(fp_px[i])[1]) for i in ids if i in fp_px]
+    return float(np.mean(ys)) if ys else float(default)

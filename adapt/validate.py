@@ -1,0 +1,189 @@
+"""Checks on marked feature points before adaptation: each failure is a clear InputError.
+
+:func:`validate_points` checks, in this order:
+
+1. the points needed for calibration are present (marked or estimated): both calibration ear
+   points, the nose tip 9.3 and the outer eye corners 3.7 / 3.12;
+2. every coordinate is finite and every marked point lies inside the image (estimated points
+   outside it only warn: ears may be out of frame);
+3. no two feature points coincide (closer than ``coincident_px``), except pairs that touch on
+   a real face (closed lips, closed eyelids, thin lips) and estimated points;
+4. the marked points do not all lie on one line;
+5. left and right are not swapped: for a frontal photo the face's left (3.7, 8.3, odd 10.x ...)
+   appears on the image's right, so its x must exceed its partner's;
+6. the configuration is a face: a non-zero eye distance, the nose tip between the outer eye
+   corners, and from top to bottom (perpendicular to the eye line) eyes, nose, mouth, chin.
+"""
+
+from __future__ import annotations
+
+import itertools
+import warnings
+from collections.abc import Iterable
+
+import numpy as np
+
+from ..fap.errors import InputError
+from .estimate import default_calibration_fps
+from .points import FeaturePoints
+
+#: Widely separated (face's left, face's right) pairs whose image order is checked.
+LR_CHECKED: tuple[tuple[str, str], ...] = (
+    ("3.7", "3.12"), ("3.11", "3.8"), ("3.5", "3.6"), ("4.5", "4.6"), ("4.1", "4.2"),
+    ("8.3", "8.4"), ("2.4", "2.5"), ("9.1", "9.2"), ("2.13", "2.14"), ("2.11", "2.12"),
+    ("5.1", "5.2"), ("5.3", "5.4"), ("11.3", "11.2"),
+    ("10.1", "10.2"), ("10.3", "10.4"), ("10.5", "10.6"), ("10.7", "10.8"), ("10.9", "10.10"),
+)
+
+_LIPS = frozenset({f"2.{i}" for i in range(2, 10)} | {f"8.{i}" for i in range(1, 11)})
+_LEFT_LIDS = frozenset({"3.1", "3.3", "3.9", "3.13"})
+_RIGHT_LIDS = frozenset({"3.2", "3.4", "3.10", "3.14"})
+
+_NAMES = {
+    "3.7": "left outer eye corner", "3.12": "right outer eye corner",
+    "3.11": "left inner eye corner", "3.8": "right inner eye corner",
+    "8.3": "left lip corner", "8.4": "right lip corner", "9.3": "nose tip",
+}
+
+
+def _may_touch(a: str, b: str) -> bool:
+    """Pairs that coincide on real faces: lips (closed mouth, thin lips), closed eyelids."""
+    return (
+        (a in _LIPS and b in _LIPS)
+        or ({a, b} <= _LEFT_LIDS)
+        or ({a, b} <= _RIGHT_LIDS)
+    )
+
+
+def _name(fp: str) -> str:
+    return f"{fp} ({_NAMES[fp]})" if fp in _NAMES else fp
+
+
+def validate_points(
+    points: FeaturePoints,
+    *,
+    image_size: tuple[int, int] | None = None,
+    required: Iterable[str] | None = None,
+    coincident_px: float = 0.5,
+    min_eye_distance_px: float = 2.0,
+) -> FeaturePoints:
+    """Check ``points`` for the problems listed in the module docstring; returns them unchanged.
+
+    Parameters
+    ----------
+    points : the feature points (marked and estimated).
+    image_size : (width, height) of the photo; default ``points.image_size``; None skips the
+        inside-the-image check.
+    required : ids that must be present (default
+        :func:`~mpeg4face.adapt.estimate.default_calibration_fps`).
+    coincident_px : two points closer than this are "coincident".
+    min_eye_distance_px : the outer eye corners must be at least this far apart.
+    """
+    src = points.source or None
+    required = default_calibration_fps() if required is None else tuple(required)
+    missing = [fp for fp in required if fp not in points]
+    if missing:
+        raise InputError(
+            f"too few points for calibration: missing {', '.join(_name(m) for m in missing)}; "
+            f"calibration needs {', '.join(required)} (marked, or estimated with "
+            "estimate_missing)",
+            path=src,
+        )
+    for fp in points.ids():
+        if not np.isfinite(points[fp]).all():
+            raise InputError(f"point {fp} has a non-finite coordinate {points[fp].tolist()}", path=src)
+    size = image_size if image_size is not None else points.image_size
+    if size is not None:
+        w, h = size
+        for fp in points.ids():
+            x, y = points[fp]
+            if -0.5 <= x <= w - 0.5 and -0.5 <= y <= h - 0.5:
+                continue
+            msg = (
+                f"point {_name(fp)} at ({x:.1f}, {y:.1f}) lies outside the {w}x{h} image"
+            )
+            if fp in points.estimated:
+                warnings.warn(msg + " (estimated; the photo may crop the head)", UserWarning,
+                              stacklevel=2)
+                continue
+            raise InputError(
+                msg + "; check the points belong to this photo (and its size and scale)",
+                path=src,
+            )
+    marked = points.marked_ids()
+    for a, b in itertools.combinations(marked, 2):
+        if _may_touch(a, b):
+            continue
+        d = float(np.linalg.norm(points[a] - points[b]))
+        if d < coincident_px:
+            raise InputError(
+                f"points {a} and {b} coincide ({d:.2f} px apart at {points[a].round(1).tolist()}); "
+                "each feature point must be marked at its own place",
+                path=src,
+            )
+    xy = points.array(marked)
+    if len(xy) >= 3:
+        sv = np.linalg.svd(xy - xy.mean(axis=0), compute_uv=False)
+        if sv[0] == 0 or sv[1] / sv[0] < 0.02:
+            raise InputError(
+                f"the {len(xy)} marked points lie on one line: a degenerate configuration, not "
+                "a face; check the file's coordinates",
+                path=src,
+            )
+    for left, right in LR_CHECKED:
+        if left in points and right in points and points[left][0] < points[right][0]:
+            raise InputError(
+                f"left and right are swapped: {_name(left)} (the face's left, which appears on "
+                f"the image RIGHT in a frontal photo) has x {points[left][0]:.1f} < "
+                f"{points[right][0]:.1f} of {_name(right)}; swap the two sides' labels",
+                path=src,
+            )
+    _check_configuration(points, src, min_eye_distance_px)
+    return points
+
+
+def _check_configuration(
+    points: FeaturePoints, src: str | None, min_eye_distance_px: float
+) -> None:
+    if not ("3.7" in points and "3.12" in points):
+        return
+    left, right = points["3.7"], points["3.12"]
+    eye = left - right
+    dist = float(np.linalg.norm(eye))
+    if dist < min_eye_distance_px:
+        raise InputError(
+            f"the outer eye corners 3.7 and 3.12 are {dist:.2f} px apart: zero eye distance, a "
+            "degenerate configuration",
+            path=src,
+        )
+    u = eye / dist
+    down = np.array([-u[1], u[0]])  # perpendicular to the eye line, toward the image bottom
+    mid = (left + right) / 2
+    if "9.3" in points:
+        t = float((points["9.3"] - right) @ u) / dist
+        if not 0.0 <= t <= 1.0:
+            raise InputError(
+                "the nose tip 9.3 is not between the outer eye corners 3.12 and 3.7 (along the "
+                "eye line it lies at "
+                f"{t:.2f} of the way from 3.12 to 3.7); check the points, or the face is turned far "
+                "from frontal",
+                path=src,
+            )
+    order = [("eyes", mid)]
+    for label, ids in (("nose", ("9.3",)), ("mouth", ("8.3", "8.4")), ("chin", ("2.1",))):
+        if all(i in points for i in ids):
+            order.append((label, points.array(ids).mean(axis=0)))
+    depth = [(label, float((p - mid) @ down)) for label, p in order]
+    by_label = dict(depth)
+    checks = list(itertools.pairwise(depth))
+    if "mouth" in by_label:
+        checks.insert(0, (("eyes", 0.0), ("mouth", by_label["mouth"])))
+    for (la, da), (lb, db) in checks:
+        if not da < db:
+            what = "eyes below the mouth" if (la, lb) == ("eyes", "mouth") else f"{la} not above {lb}"
+            raise InputError(
+                f"a degenerate configuration: {what} (measured perpendicular to the eye line, "
+                "with the face's left on the image right); check the points and the image "
+                "orientation",
+                path=src,
+            )
