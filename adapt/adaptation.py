@@ -35,10 +35,9 @@ from collections.abc import Iterable, Sequence
 from dataclasses import dataclass, field
 
 import numpy as np
-from scipy.spatial import cKDTree
-
 from mpeg4face.assets.head import HeadModel
 from mpeg4face.fap.errors import InputError
+from scipy.spatial import cKDTree
 
 from .camera import CAMERA_DISTANCE_MM, Camera, calibrate_camera
 from .estimate import estimate_missing
@@ -384,7 +383,8 @@ def _texture(head: HeadModel, camera: Camera, photo: np.ndarray, projected: dict
             filled[p.face_slice] = False
         elif p.rigid:
             filled[p.face_slice] = False  # the eyes take the photo but do not open its region
-    front = head.vertices[head.feature_points[NOSE_TIP]] if NOSE_TIP in head.feature_points else None
+    fpi = head.feature_points
+    front = head.vertices[fpi[NOSE_TIP]] if NOSE_TIP in fpi else None
     axis = None
     skin = [p for p in head.parts if not p.rigid]
     if front is not None and skin:

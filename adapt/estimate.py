@@ -159,7 +159,8 @@ def default_calibration_fps() -> tuple[str, ...]:
 
 
 def default_needed() -> tuple[str, ...]:
-    """The generic head's control points plus calibration ear points, else :data:`DEFAULT_NEEDED`."""
+    """The generic head's calibration ear points and control points, else
+    :data:`DEFAULT_NEEDED`."""
     head = _generic_head()
     if head is None or not head.control_points:
         return DEFAULT_NEEDED

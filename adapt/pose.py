@@ -7,8 +7,8 @@ its own axes: x = face's left, y = up, z = forward):
   their nose moves toward the image's right.
 * ``pitch_deg`` > 0: looking down (FAP 48 head_pitch, rotation about +x).
 * ``roll_deg`` > 0: head tilted toward its own right shoulder (FAP 50 head_roll, rotation about
-  +z); in the image the face turns anticlockwise... seen by the camera the top of the head moves
-  to the image's left.
+  +z); in the image the top of the head moves to the image's left and the face's left eye
+  (3.7, image right) rises above its right eye.
 
 The head rotation is ``R = Ry(yaw) @ Rx(pitch) @ Rz(roll)``.
 
@@ -41,6 +41,14 @@ from .points import FeaturePoints
 
 #: Points on the face outline move along the silhouette as the head turns; pose ignores them.
 SILHOUETTE_FPS = frozenset({"2.11", "2.12", "2.13", "2.14"})
+
+#: Ear points: near the silhouette, under hair, and the least certain depth of the generic
+#: head. Measured on AFLW2000 (bench/bench_pose.py, 21 AFLW points, orthographic): with the
+#: marked ear lobes the yaw error is 9.7 deg on average, without them 5.4 deg.
+EAR_FPS = frozenset(f"10.{i}" for i in range(1, 11))
+
+#: What :func:`estimate_pose` leaves out by default.
+POSE_EXCLUDED_FPS = SILHOUETTE_FPS | EAR_FPS
 
 #: The paper's limits for a good result (the texture comes from one frontal photo).
 PAPER_MAX_YAW_DEG = 10.0
@@ -156,7 +164,7 @@ def estimate_pose(
     *,
     head_positions: Mapping[str, np.ndarray] | None = None,
     method: str = "orthographic",
-    exclude: Iterable[str] = SILHOUETTE_FPS,
+    exclude: Iterable[str] = POSE_EXCLUDED_FPS,
     include_estimated: bool = False,
     focal_factor: float = 1.5,
 ) -> Pose:
@@ -165,9 +173,11 @@ def estimate_pose(
     Parameters
     ----------
     points : marked points in pixels (estimated ones are skipped unless ``include_estimated``).
-    head_positions : fp -> (3,) mm; default :func:`~mpeg4face.adapt.estimate.default_head_positions`.
+    head_positions : fp -> (3,) mm; default
+        :func:`~mpeg4face.adapt.estimate.default_head_positions`.
     method : ``"orthographic"`` (default), ``"affine"`` or ``"pnp"`` (module docstring).
-    exclude : ids not to use (default: the face outline points, which slide with the pose).
+    exclude : ids not to use (default :data:`POSE_EXCLUDED_FPS`: the face outline, which
+        slides with the pose, and the ears).
     focal_factor : for ``"pnp"``, the assumed focal length over the larger image side.
     """
     head = default_head_positions() if head_positions is None else head_positions

@@ -20,7 +20,9 @@ silhouette shows):
    never across the face); deeper behind, its angle about the axis from the nose tip to the neck
    (that axis leaves the surface only at the face and at the open neck, so the angle has no
    singular point on the back of the head, where a plain image direction would have one at the
-   back of the skull).
+   back of the skull). A closed surface needs one such point (a continuous per-vertex UV map of
+   the back cannot avoid it); an open neck has none, and a closed one has it at the bottom of
+   the neck, which no view within the paper's limits shows.
 3. **Fill colour.** Every texture pixel outside the photo-textured region (the rasterised
    triangles whose three vertices take the photo fully, feathered by :data:`FEATHER_PX`) is
    painted by its row: hair colour above the eye line, skin colour below the mouth line, a

@@ -91,7 +91,9 @@ def validate_points(
         )
     for fp in points.ids():
         if not np.isfinite(points[fp]).all():
-            raise InputError(f"point {fp} has a non-finite coordinate {points[fp].tolist()}", path=src)
+            raise InputError(
+                f"point {fp} has a non-finite coordinate {points[fp].tolist()}", path=src
+            )
     size = image_size if image_size is not None else points.image_size
     if size is not None:
         w, h = size
@@ -165,8 +167,8 @@ def _check_configuration(
             raise InputError(
                 "the nose tip 9.3 is not between the outer eye corners 3.12 and 3.7 (along the "
                 "eye line it lies at "
-                f"{t:.2f} of the way from 3.12 to 3.7); check the points, or the face is turned far "
-                "from frontal",
+                f"{t:.2f} of the way from 3.12 to 3.7); check the points, or the face is "
+                "turned far from frontal",
                 path=src,
             )
     order = [("eyes", mid)]
@@ -180,7 +182,9 @@ def _check_configuration(
         checks.insert(0, (("eyes", 0.0), ("mouth", by_label["mouth"])))
     for (la, da), (lb, db) in checks:
         if not da < db:
-            what = "eyes below the mouth" if (la, lb) == ("eyes", "mouth") else f"{la} not above {lb}"
+            what = (
+                "eyes below the mouth" if (la, lb) == ("eyes", "mouth") else f"{la} not above {lb}"
+            )
             raise InputError(
                 f"a degenerate configuration: {what} (measured perpendicular to the eye line, "
                 "with the face's left on the image right); check the points and the image "

@@ -22,7 +22,11 @@ REPO = Path(__file__).resolve().parents[1]
 if str(REPO.parent) not in sys.path:  # run from a checkout without installing
     sys.path.insert(0, str(REPO.parent))
 
-from mpeg4face.adapt.estimate import default_head_positions  # noqa: E402
+from mpeg4face.adapt.estimate import (  # noqa: E402
+    TYPICAL_HEAD_FP_MM,
+    _generic_head,
+    default_head_positions,
+)
 from mpeg4face.adapt.mappings import aflw21_to_feature_points, ibug68_to_feature_points  # noqa: E402
 from mpeg4face.adapt.pose import estimate_pose, pose_from_aflw  # noqa: E402
 
@@ -62,13 +66,15 @@ def pose_table(
 def mean_abs_errors(rows: list[dict]) -> dict[str, float]:
     """Mean absolute error of yaw, pitch and roll over ``rows`` (degrees)."""
     return {
-        k: float(np.mean([abs(r[k] - r["gt_" + k]) for r in rows])) for k in ("yaw", "pitch", "roll")
+        k: float(np.mean([abs(r[k] - r["gt_" + k]) for r in rows]))
+        for k in ("yaw", "pitch", "roll")
     }
 
 
 def format_table(rows: list[dict], title: str) -> str:
-    lines = [title, f"{'photo':<11} {'n':>3} {'rms px':>6}  {'yaw':>13}  {'pitch':>13}  {'roll':>13}"]
-    lines.append(f"{'':<11} {'':>3} {'':>6}  {'est / truth':>13}  {'est / truth':>13}  {'est / truth':>13}")
+    head = "  ".join(f"{k:>13}" for k in ("yaw", "pitch", "roll"))
+    sub = "  ".join(f"{'est / truth':>13}" for _ in range(3))
+    lines = [title, f"{'photo':<11} {'n':>3} {'rms px':>6}  {head}", f"{'':<22}  {sub}"]
     for r in rows:
         lines.append(
             f"{r['photo']:<11} {r['n_points']:>3} {r['residual_px']:>6.1f}  "
@@ -78,7 +84,8 @@ def format_table(rows: list[dict], title: str) -> str:
     frontal = [r for r in rows if abs(r["gt_yaw"]) <= 20 and abs(r["gt_pitch"]) <= 15]
     mae_f = mean_abs_errors(frontal)
     lines.append(
-        "mean abs error (all 8)        " + "  ".join(f"{mae[k]:>13.1f}" for k in ("yaw", "pitch", "roll"))
+        "mean abs error (all 8)        "
+        + "  ".join(f"{mae[k]:>13.1f}" for k in ("yaw", "pitch", "roll"))
     )
     lines.append(
         f"mean abs error (|yaw|<=20, |pitch|<=15: {len(frontal)}) "
@@ -92,20 +99,28 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--data", default=str(REPO.parent / "shared" / "data"))
     ap.add_argument("--method", choices=METHODS, action="append")
     ap.add_argument("--source", choices=SOURCES, action="append")
+    ap.add_argument("--typical", action="store_true",
+                    help="use the built-in typical head table, not the generic head asset")
     args = ap.parse_args(argv)
     if not (Path(args.data) / "faces" / "aflw2000").is_dir():
         print(f"no AFLW2000 data under {args.data}", file=sys.stderr)
         return 2
+    if args.typical or _generic_head() is None:
+        head, head_name = dict(TYPICAL_HEAD_FP_MM), "built-in TYPICAL_HEAD_FP_MM"
+    else:
+        head, head_name = default_head_positions(), "generic head asset"
+    print(f"3-D feature points: {head_name}; truth: AFLW2000-3D Pose_Para in our signs")
     summary = []
     for source in args.source or SOURCES:
         for method in args.method or METHODS:
-            rows = pose_table(Path(args.data), method=method, source=source)
+            rows = pose_table(Path(args.data), method=method, source=source, head_positions=head)
             print(format_table(rows, f"\n== points: {source}, method: {method} =="))
             summary.append((source, method, mean_abs_errors(rows)))
     print("\nsummary: mean abs error in degrees over the 8 photos")
     print(f"{'points':<8} {'method':<13} {'yaw':>6} {'pitch':>6} {'roll':>6}")
     for source, method, mae in summary:
-        print(f"{source:<8} {method:<13} {mae['yaw']:>6.1f} {mae['pitch']:>6.1f} {mae['roll']:>6.1f}")
+        errs = " ".join(f"{mae[k]:>6.1f}" for k in ("yaw", "pitch", "roll"))
+        print(f"{source:<8} {method:<13} {errs}")
     return 0
 
 

@@ -66,15 +66,27 @@ def _load_head() -> tuple[Any, str]:
     return _Head(), "synthetic ellipsoid (assets.head not available)"
 
 
-def _median_ms(fn, frames: int, warmup: int = 5) -> float:
-    for _ in range(warmup):
-        fn()
-    times = []
-    for _ in range(frames):
-        start = time.perf_counter()
-        fn()
-        times.append((time.perf_counter() - start) * 1000.0)
-    return statistics.median(times)
+def _measure(cases: dict[str, Any], frames: int, rounds: int = 4, warmup: int = 5) -> dict:
+    """Time each case's step ``frames`` times, round-robin in ``rounds`` slices (so that load
+    from other processes spreads over all cases). Returns name -> (median ms, median update
+    ms or None)."""
+    times: dict[str, list[float]] = {name: [] for name in cases}
+    updates: dict[str, list[float]] = {name: [] for name in cases}
+    for step in cases.values():
+        for _ in range(warmup):
+            step()
+    per_round = max(1, frames // rounds)
+    for _ in range(rounds):
+        for name, step in cases.items():
+            for _ in range(per_round):
+                start = time.perf_counter()
+                update_ms = step()
+                times[name].append((time.perf_counter() - start) * 1000.0)
+                if update_ms is not None:
+                    updates[name].append(update_ms)
+    return {name: (statistics.median(times[name]),
+                   statistics.median(updates[name]) if updates[name] else None)
+            for name in cases}
 
 
 def worker(backend: str, size: int, frames: int) -> list[dict[str, Any]]:
@@ -85,73 +97,75 @@ def worker(backend: str, size: int, frames: int) -> list[dict[str, Any]]:
 
     head, head_name = _load_head()
     v0 = np.asarray(head.vertices, dtype=np.float64)
-    n = len(v0)
-    rows: list[dict[str, Any]] = []
-    note = f"{head_name}: {n} vertices, {len(head.faces)} faces, {size}x{size}"
+    faces = np.asarray(head.faces)
+    note = f"{head_name}: {len(v0)} vertices, {len(faces)} faces, {size}x{size}"
+    counter = iter(range(10**9))
 
-    def frames_of(i: int) -> np.ndarray:
+    def next_frame() -> np.ndarray:
         v = v0.copy()
-        v[:, 2] += 2.0 * np.sin(v0[:, 1] / 15.0 + 0.3 * i)
+        v[:, 2] += 2.0 * np.sin(v0[:, 1] / 15.0 + 0.3 * next(counter))
         return v
 
-    for msaa in (True, False):
-        with HeadRenderer.from_head(head, width=size, height=size, backend=backend,
-                                    msaa=msaa) as hr:
-            label = "msaa" if msaa else "no-msaa"
-            rows.append({"case": f"{backend} static {label}",
-                         "ms": _median_ms(hr.render, frames), "note": note})
-            note = ""
-            if msaa:
-                rows.append({"case": f"{backend} static {label} +depth",
-                             "ms": _median_ms(lambda hr=hr: hr.render(depth=True), frames)})
-            for method in ("buffer", "rebuild"):
-                counter = iter(range(10**9))
-                update_times: list[float] = []
+    renderers = {msaa: HeadRenderer.from_head(head, width=size, height=size, backend=backend,
+                                              msaa=msaa) for msaa in (True, False)}
+    cases: dict[str, Any] = {}
+    for msaa, hr in renderers.items():
+        label = "msaa" if msaa else "no-msaa"
+        def static(hr=hr):
+            hr.render()
 
-                def step(hr=hr, method=method, counter=counter, update_times=update_times):
-                    v = frames_of(next(counter))
-                    start = time.perf_counter()
-                    hr.set_vertices(v, method=method)
-                    update_times.append((time.perf_counter() - start) * 1000.0)
-                    hr.render()
+        def static_depth(hr=hr):
+            hr.render(depth=True)
 
-                total = _median_ms(step, frames)
-                rows.append({"case": f"{backend} deform {method} {label}", "ms": total,
-                             "update_ms": statistics.median(update_times[5:])})
-            # the naive way: a new trimesh and pyrender.Mesh.from_trimesh every frame
-            pyrender = hr.renderer.pyrender
-            scene = hr.renderer.make_scene(hr.camera)
-            materials = [_part_material(pyrender, getattr(p, "color", None)) for p in hr.parts]
-            normals = [VertexNormals(np.asarray(head.faces)[p.face_start:p.face_stop]
-                                     - p.vertex_start, p.vertex_stop - p.vertex_start)
-                       for p in hr.parts]
-            state: dict[str, Any] = {"node": None, "i": 0}
-            update_times = []
-
-            def naive(hr=hr, scene=scene, state=state, update_times=update_times,
-                      materials=materials, normals=normals, pyrender=pyrender):
-                v = frames_of(state["i"])
-                state["i"] += 1
+        cases[f"{backend} static {label}"] = static
+        cases[f"{backend} static {label} +depth"] = static_depth
+        for method in ("buffer", "rebuild"):
+            def deform(hr=hr, method=method):
+                v = next_frame()
                 start = time.perf_counter()
-                prims = []
-                for part, material, vn in zip(hr.parts, materials, normals, strict=True):
-                    pv = v[part.vertex_start:part.vertex_stop]
-                    pf = np.asarray(head.faces)[part.face_start:part.face_stop] - part.vertex_start
-                    mesh = trimesh.Trimesh(pv, pf, vertex_normals=vn(pv), process=False)
-                    prims.extend(pyrender.Mesh.from_trimesh(mesh, material=material,
-                                                            smooth=True).primitives)
-                if state["node"] is not None:
-                    scene.remove_node(state["node"])
-                state["node"] = scene.add(pyrender.Mesh(primitives=prims))
-                update_times.append((time.perf_counter() - start) * 1000.0)
-                hr.renderer.render_scene(scene)
+                hr.set_vertices(v, method=method)
+                update_ms = (time.perf_counter() - start) * 1000.0
+                hr.render()
+                return update_ms
 
-            rows.append({"case": f"{backend} deform from_trimesh {label}",
-                         "ms": _median_ms(naive, frames),
-                         "update_ms": statistics.median(update_times[5:])})
-    # the standard views (one pass, colour + depth, MSAA on)
+            cases[f"{backend} deform {method} {label}"] = deform
+        # the naive way: a new trimesh and pyrender.Mesh.from_trimesh every frame
+        pyrender = hr.renderer.pyrender
+        scene = hr.renderer.make_scene(hr.camera)
+        materials = [_part_material(pyrender, getattr(p, "color", None)) for p in hr.parts]
+        normals = [VertexNormals(faces[p.face_start:p.face_stop] - p.vertex_start,
+                                 p.vertex_stop - p.vertex_start) for p in hr.parts]
+        state: dict[str, Any] = {"node": None}
+
+        def naive(hr=hr, scene=scene, state=state, materials=materials, normals=normals,
+                  pyrender=pyrender):
+            v = next_frame()
+            start = time.perf_counter()
+            prims = []
+            for part, material, vn in zip(hr.parts, materials, normals, strict=True):
+                pv = v[part.vertex_start:part.vertex_stop]
+                pf = faces[part.face_start:part.face_stop] - part.vertex_start
+                mesh = trimesh.Trimesh(pv, pf, vertex_normals=vn(pv), process=False)
+                prims.extend(pyrender.Mesh.from_trimesh(mesh, material=material,
+                                                        smooth=True).primitives)
+            if state["node"] is not None:
+                scene.remove_node(state["node"])
+            state["node"] = scene.add(pyrender.Mesh(primitives=prims))
+            update_ms = (time.perf_counter() - start) * 1000.0
+            hr.renderer.render_scene(scene)
+            return update_ms
+
+        cases[f"{backend} deform from_trimesh {label}"] = naive
+    results = _measure(cases, frames)
+    for hr in renderers.values():
+        hr.close()
+    rows: list[dict[str, Any]] = []
+    for name, (ms, update_ms) in results.items():
+        rows.append({"case": name, "ms": ms, "update_ms": update_ms,
+                     "note": note if not rows else ""})
+    # the standard views (colour + depth, MSAA on), median of 5 passes
     per_view: dict[str, list[float]] = {}
-    for _ in range(3):
+    for _ in range(5):
         view_set = render_head_view_set(head, size=size, backend=backend)
         for name, ms in view_set.render_ms.items():
             per_view.setdefault(name, []).append(ms)

@@ -12,9 +12,7 @@ from __future__ import annotations
 from collections.abc import Sequence
 
 import numpy as np
-
 from mpeg4face.adapt.adaptation import Adaptation
-from mpeg4face.adapt.texture import vertex_normals
 
 #: The render views of the preview: (label, yaw degrees).
 PREVIEW_YAWS: tuple[tuple[str, float], ...] = (("yaw 0", 0.0), ("yaw +10", 10.0),
@@ -87,9 +85,3 @@ def compose_preview(photo: np.ndarray, adaptation: Adaptation, *, renders: bool 
             panels.append(img)
     return np.concatenate(panels, axis=1)
 
-
-def vertex_facing(adaptation: Adaptation) -> np.ndarray:
-    """(n,) float64 cosine between each adapted vertex normal and the ray to the camera."""
-    head = adaptation.head
-    n = vertex_normals(head.vertices, head.faces)
-    return np.einsum("ij,ij->i", n, adaptation.camera.view_directions(head.vertices))

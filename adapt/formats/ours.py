@@ -83,7 +83,9 @@ def read_feature_points_json(
             path=path, line=_line_of_second(text, e.key),
         ) from None
     except json.JSONDecodeError as e:
-        raise InputError(f"invalid JSON: {e.msg} (column {e.colno})", path=path, line=e.lineno) from e
+        raise InputError(
+            f"invalid JSON: {e.msg} (column {e.colno})", path=path, line=e.lineno
+        ) from e
     if not isinstance(data, dict) or not isinstance(data.get("points"), dict):
         raise InputError(
             'expected an object with "points": {"9.3": [x, y], ...} (feature point id -> pixels)',
@@ -123,7 +125,9 @@ def read_feature_points_json(
             isinstance(raw, list) and len(raw) == 2
             and all(isinstance(v, int) and not isinstance(v, bool) and v > 0 for v in raw)
         ):
-            raise InputError(f'"image_size" must be [width, height] in pixels, got {raw!r}', path=path)
+            raise InputError(
+                f'"image_size" must be [width, height] in pixels, got {raw!r}', path=path
+            )
         size = (raw[0], raw[1])
     return FeaturePoints(
         points, estimated=frozenset(estimated), source=str(path), image_size=size,
@@ -142,7 +146,9 @@ def feature_points_to_json(points: FeaturePoints) -> str:
     if points.estimated:
         data["estimated"] = [fp for fp in points.ids() if fp in points.estimated]
     if points.landmarks:
-        data["landmarks"] = {k: [round(float(v), 4) for v in xy] for k, xy in points.landmarks.items()}
+        data["landmarks"] = {
+            k: [round(float(v), 4) for v in xy] for k, xy in points.landmarks.items()
+        }
     text = json.dumps(data, indent=1)
     # one [x, y] per line
     text = re.sub(r"\[\s*([-0-9.eE+]+),\s*([-0-9.eE+]+)\s*\]", r"[\1, \2]", text)

@@ -131,18 +131,30 @@ class VisemeTrack:
 
 
 def viseme_agreement(
-    a: VisemeTrack, b: VisemeTrack, *, step_ms: int = 1, speech_only: bool = False
+    a: VisemeTrack,
+    b: VisemeTrack,
+    *,
+    step_ms: int = 1,
+    speech_only: bool = False,
+    equivalent: Iterable[Iterable[int]] = (),
 ) -> float:
     """Fraction of time on which two tracks show the same MPEG-4 viseme.
 
     Both are sampled every ``step_ms`` over [0, max(end of a, end of b)); uncovered time is
-    silence (0). With ``speech_only`` only instants where at least one track is not silent count.
+    silence (0). With ``speech_only`` only instants where at least one track is not silent
+    count. ``equivalent`` lists groups of visemes to count as equal (e.g. ``[{4, 8}]`` when
+    one source merges t/d with n/l, as Polly does).
     """
     end = max(a.end_ms, b.end_ms)
     if end <= 0:
         raise ValueError("both tracks are empty")
     t = np.arange(0, end, step_ms, dtype=np.float64)
     va, vb = a.viseme_at(t), b.viseme_at(t)
+    canon = np.arange(N_VISEMES)
+    for group in equivalent:
+        group = sorted(int(v) for v in group)
+        canon[group] = group[0]
+    va, vb = canon[va], canon[vb]
     keep = (va != 0) | (vb != 0) if speech_only else np.ones(t.shape, bool)
     if not keep.any():
         return 1.0

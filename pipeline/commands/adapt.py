@@ -1,9 +1,160 @@
-"""``mpeg4face adapt ...`` subcommands."""
+"""``mpeg4face adapt PHOTO --points FILE -o OUTDIR``: fit the generic head to one frontal photo.
+
+Writes into OUTDIR (all or nothing, :func:`~mpeg4face.fap.atomic.atomic_directory`):
+
+- ``head.obj`` + ``head.mtl`` + ``head_texture.png``: the textured adapted head;
+- ``head.glb``: the same as glTF 2.0 with the texture embedded;
+- ``feature_points.json``: the head's annotations with the adapted pivots (so that loading
+  ``head.obj`` again gives the adapted head with its pivots);
+- ``adaptation.json``: controls, estimated points, camera, FAPU, RBF, projected feature points,
+  residuals, pose and timings;
+- ``preview.png`` with ``--preview``: the photo with the mesh over it, beside renders at yaw 0
+  and +-10 degrees.
+"""
 
 from __future__ import annotations
 
 import argparse
+import json
+import time
+import warnings
+from pathlib import Path
+
+from mpeg4face.fap.errors import InputError
+from mpeg4face.pipeline.output import add_json_flag, emit, to_json
 
 
 def register(sub: argparse._SubParsersAction) -> None:
-    """Add this module's subcommands to ``sub``."""
+    """Add ``adapt`` to the top-level subcommands."""
+    from mpeg4face.adapt.adaptation import (
+        DEFAULT_MAX_PITCH_DEG,
+        DEFAULT_MAX_YAW_DEG,
+        DEFAULT_RADIUS,
+    )
+    from mpeg4face.adapt.rbf import DEFAULT_RBF, RBF_FUNCTIONS
+
+    parser = sub.add_parser(
+        "adapt",
+        help="adapt the generic head to one frontal photo",
+        description="Fit the generic head to a frontal photo with marked feature points "
+        "(camera calibration + compact-support RBF interpolation) and texture it with the photo.",
+    )
+    parser.add_argument("photo", metavar="PHOTO", help="the frontal photo (JPEG or PNG)")
+    parser.add_argument("--points", required=True, metavar="FILE",
+                        help="feature points marked on the photo (.json, .pts, .xml, .mat)")
+    parser.add_argument("-o", "--output", required=True, metavar="OUTDIR",
+                        help="folder to write head.obj, head.glb, adaptation.json ... into")
+    parser.add_argument("--format", metavar="NAME", default=None,
+                        help="points file format (json, ibug-pts, dlib-xml, aflw-mat); "
+                        "default: from the suffix or content")
+    parser.add_argument("--rbf", metavar="NAME", default=DEFAULT_RBF,
+                        help=f"radial basis function: {', '.join(RBF_FUNCTIONS)} "
+                        f"(default {DEFAULT_RBF})")
+    parser.add_argument("--radius", metavar="FRACTION", type=float, default=DEFAULT_RADIUS,
+                        help="RBF support radius as a fraction of the head's largest vertex "
+                        f"distance (default {DEFAULT_RADIUS:g}; the paper uses 0.1 to 0.25)")
+    parser.add_argument("--controls", metavar="LIST", default=None,
+                        help="comma-separated control feature points (default: the head's 18)")
+    parser.add_argument("--max-yaw", metavar="DEG", type=float, default=DEFAULT_MAX_YAW_DEG,
+                        help=f"reject photos turned more than this (default "
+                        f"{DEFAULT_MAX_YAW_DEG:g})")
+    parser.add_argument("--max-pitch", metavar="DEG", type=float, default=DEFAULT_MAX_PITCH_DEG,
+                        help=f"reject photos tilted more than this (default "
+                        f"{DEFAULT_MAX_PITCH_DEG:g})")
+    parser.add_argument("--preview", action="store_true",
+                        help="also write preview.png (wireframe over the photo + renders)")
+    add_json_flag(parser)
+    parser.set_defaults(func=run_adapt)
+
+
+def run_adapt(args: argparse.Namespace) -> int:
+    from mpeg4face.adapt.adaptation import adapt_head
+    from mpeg4face.adapt.formats import read_feature_points
+    from mpeg4face.adapt.photo import read_photo
+    from mpeg4face.assets.head import load_generic_head, write_head
+    from mpeg4face.fap.atomic import atomic_directory
+
+    out = Path(args.output)
+    if out.exists() and not out.is_dir():
+        raise InputError("the output exists and is not a folder; choose a folder for -o",
+                         path=out)
+    t_io = time.perf_counter()
+    photo = read_photo(args.photo)
+    h, w = photo.shape[:2]
+    points = read_feature_points(args.points, format=args.format, image_size=(w, h))
+    head = load_generic_head()
+    read_ms = (time.perf_counter() - t_io) * 1000.0
+    controls = None
+    if args.controls is not None:
+        controls = [c.strip() for c in args.controls.split(",") if c.strip()]
+    with warnings.catch_warnings(record=True) as caught:
+        warnings.simplefilter("always")
+        adaptation = adapt_head(
+            head, photo, points, rbf=args.rbf, radius=args.radius, controls=controls,
+            max_yaw=args.max_yaw, max_pitch=args.max_pitch,
+        )
+    notes = [str(c.message) for c in caught]
+    preview = None
+    preview_ms = None
+    if args.preview:
+        from mpeg4face.pipeline.preview import compose_preview
+
+        t = time.perf_counter()
+        preview = compose_preview(photo, adaptation)
+        preview_ms = (time.perf_counter() - t) * 1000.0
+    report = adaptation.report()
+    report["timings_ms"]["read_inputs"] = round(read_ms, 3)
+    if preview_ms is not None:
+        report["timings_ms"]["preview"] = round(preview_ms, 3)
+    report["photo"] = str(args.photo)
+    report["points"] = str(args.points)
+    report["warnings"] = notes
+    t = time.perf_counter()
+    with atomic_directory(out) as tmp:
+        written = write_head(adaptation.head, tmp)
+        (tmp / "adaptation.json").write_text(to_json(report) + "\n", encoding="utf-8")
+        names = sorted(p.name for p in written.values()) + ["adaptation.json"]
+        if preview is not None:
+            import cv2
+
+            if not cv2.imwrite(str(tmp / "preview.png"), preview[..., ::-1]):
+                raise OSError("could not encode preview.png")
+            names.append("preview.png")
+    write_ms = (time.perf_counter() - t) * 1000.0
+    for note in notes:
+        warnings.warn(note, UserWarning, stacklevel=1)
+    summary = {
+        "output": str(out),
+        "files": sorted(names),
+        "vertices": report["vertex_count"],
+        "controls": report["controls"],
+        "estimated": report["estimated"],
+        "max_residual_px": max(report["residuals_px"].values()) if report["residuals_px"] else 0,
+        "pose": report["pose"],
+        "fapu": report["fapu"],
+        "timings_ms": {**report["timings_ms"], "write": round(write_ms, 3)},
+        "warnings": notes,
+    }
+    emit(summary, args, _text)
+    return 0
+
+
+def _text(s: dict) -> str:
+    pose = s["pose"]
+    lines = [
+        f"adapted head written to {s['output']}: {', '.join(s['files'])}",
+        f"  {s['vertices']} vertices; {len(s['controls'])} controls "
+        f"({len(s['estimated'])} estimated: {', '.join(s['estimated']) or 'none'})",
+        f"  max control residual {s['max_residual_px']:.2g} px",
+    ]
+    if pose:
+        lines.append(f"  pose yaw {pose['yaw_deg']:.1f} deg, pitch {pose['pitch_deg']:.1f} deg, "
+                     f"roll {pose['roll_deg']:.1f} deg")
+    lines.append("  FAPU " + ", ".join(f"{k} {v:.1f} mm" for k, v in s["fapu"].items()))
+    t = s["timings_ms"]
+    lines.append(f"  adaptation {t['total']:.1f} ms (texture {t.get('texture', 0):.1f} ms), "
+                 f"write {t['write']:.0f} ms")
+    return "\n".join(lines)
+
+
+__all__ = ["register", "run_adapt", "json"]

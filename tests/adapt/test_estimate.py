@@ -20,7 +20,9 @@ from mpeg4face.fap.errors import InputError
 HEAD = {k: np.array(v) for k, v in TYPICAL_HEAD_FP_MM.items()}
 
 
-def synthetic(ids, *, scale=2.0, angle_deg=10.0, t=(320.0, 240.0)) -> tuple[FeaturePoints, Similarity2D]:
+def synthetic(
+    ids, *, scale=2.0, angle_deg=10.0, t=(320.0, 240.0)
+) -> tuple[FeaturePoints, Similarity2D]:
     sim = Similarity2D(scale, math.radians(angle_deg), np.array(t))
     xy = sim(head_xy_image_axes(np.array([HEAD[i] for i in ids])))
     return FeaturePoints(dict(zip(ids, xy, strict=True)), source="synthetic"), sim

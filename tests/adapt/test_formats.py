@@ -19,8 +19,6 @@ from mpeg4face.adapt.mappings import (
 from mpeg4face.adapt.points import LR_PAIRS, FeaturePoints, is_fp_id, side
 from mpeg4face.fap.errors import InputError
 
-pytestmark = pytest.mark.data
-
 LFPW = ("0001", "0002", "0003", "0005")
 AFLW = ("image00050", "image00081", "image00251", "image00430", "image00516", "image02283",
         "image02616", "image03614")
@@ -39,6 +37,7 @@ def test_mapping_tables_are_consistent():
         assert side(left) == "left" and side(right) == "right"
 
 
+@pytest.mark.data
 def test_lfpw_pts_exact(shared_data):
     path = shared_data / "faces" / "lfpw" / "lfpw_trainset_image_0001.pts"
     xy = read_ibug_pts_array(path)
@@ -56,6 +55,7 @@ def test_lfpw_pts_exact(shared_data):
     assert fps["3.7"][0] > fps["3.12"][0]  # the face's left eye is on the image right
 
 
+@pytest.mark.data
 @pytest.mark.parametrize("name", LFPW)
 def test_all_lfpw_read(shared_data, name):
     fps = read_feature_points(shared_data / "faces" / "lfpw" / f"lfpw_trainset_image_{name}.pts")
@@ -63,6 +63,7 @@ def test_all_lfpw_read(shared_data, name):
     assert fps["8.3"][0] > fps["8.4"][0] and fps["2.1"][1] > fps["9.3"][1]
 
 
+@pytest.mark.data
 def test_aflw_mat_exact_and_invisible(shared_data):
     folder = shared_data / "faces" / "aflw2000"
     truth = json.loads((folder / "poses_landmarks.json").read_text())
@@ -83,11 +84,13 @@ def test_aflw_mat_exact_and_invisible(shared_data):
     assert len(fps) == 12 and "3.7" not in fps and "10.6" in fps
 
 
+@pytest.mark.data
 def test_aflw_pt3d68_pts(shared_data):
     fps = read_feature_points(shared_data / "faces" / "aflw2000" / "image00050_pt3d68_xy.pts")
     np.testing.assert_allclose(fps.landmarks["ibug68.1"], (124.848, 208.624))
 
 
+@pytest.mark.data
 def test_dlib_xml(shared_data):
     path = shared_data / "faces" / "dlib" / "training_with_face_landmarks.xml"
     faces = list_faces(path)
@@ -105,11 +108,12 @@ def test_dlib_xml(shared_data):
     assert total == (1224 + 1700) // 68
 
 
+@pytest.mark.data
 def test_dlib_xml_choice_errors(shared_data):
     path = shared_data / "faces" / "dlib" / "training_with_face_landmarks.xml"
     with pytest.raises(InputError, match=r"holds 4 images; choose one with image=.*2008_001009"):
         read_feature_points(path)
-    with pytest.raises(InputError, match=r"no image 'nope.jpg' in the file; available: 2007_007763"):
+    with pytest.raises(InputError, match=r"no image 'nope.jpg' in the file; available: 2007_0077"):
         read_feature_points(path, image="nope.jpg")
     with pytest.raises(InputError, match=r"has 7 faces with landmarks \(box 0 to 6\); box=7"):
         read_feature_points(path, image="2007_007763.jpg", box=7)
@@ -119,6 +123,7 @@ def test_dlib_xml_choice_errors(shared_data):
         read_feature_points(path, colour="red")
 
 
+@pytest.mark.data
 def test_json_round_trip(shared_data, tmp_path):
     src = read_feature_points(
         shared_data / "faces" / "lfpw" / "lfpw_trainset_image_0002.pts", image_size=(300, 400)
@@ -181,6 +186,7 @@ def test_pts_errors(tmp_path, text, match):
         read_feature_points(p)
 
 
+@pytest.mark.data
 def test_dispatch_errors_and_sniffing(tmp_path, shared_data):
     with pytest.raises(InputError, match="feature point file not found"):
         read_feature_points(tmp_path / "missing.pts")

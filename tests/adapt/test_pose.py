@@ -114,7 +114,7 @@ def test_against_aflw2000_ground_truth(shared_data):
     bench/bench_pose.py (mean 1.8°, worst 9.4° on image02283), and the frontal filter works."""
     truth = json.loads((shared_data / "faces/aflw2000/poses_landmarks.json").read_text())
     errors = []
-    for name, t in sorted(truth.items()):
+    for _name, t in sorted(truth.items()):
         fps = ibug68_to_feature_points(np.array(t["pt3d_68"])[:, :2], image_size=(450, 450))
         est = estimate_pose(fps, head_positions=HEAD)
         gt = pose_from_aflw(t["pitch_deg"], t["yaw_deg"], t["roll_deg"])

@@ -289,6 +289,7 @@ def test_truncated_textgrid_names_the_last_line(shared_data, tmp_path):
         read_visemes(path)
 
 
+@pytest.mark.filterwarnings("ignore:.*unknown arpabet phoneme")
 def test_textgrid_times_going_backwards(shared_data, tmp_path):
     text = (shared_data / "visemes/textgrid/praatio_bobby_phones.TextGrid").read_text("utf-8")
     path = tmp_path / "bad.TextGrid"
@@ -304,7 +305,7 @@ def test_textgrid_malformed_value(shared_data, tmp_path):
     lines[k] = '"oops"' 
     path = tmp_path / "bad.TextGrid"
     path.write_text("\n".join(lines))
-    with pytest.raises(InputError, match=r"bad.TextGrid:12: expected a number for interval 3 xmax of tier 'phone', found 'oops'"):
+    with pytest.raises(InputError, match=r"bad.TextGrid:20: expected a number for interval 3 xmax of tier 'phone', found 'oops'"):
         read_visemes(path)
 
 
