@@ -51,7 +51,7 @@ from .validate import validate_points
 DEFAULT_RADIUS = 0.25
 #: Default pose limits (beyond them the photo is rejected; the paper's +-10/+-5 deg warn).
 DEFAULT_MAX_YAW_DEG = 20.0
-DEFAULT_MAX_PITCH_DEG = 15.0
+DEFAULT_MAX_PITCH_DEG = 25.0
 #: The points the calibration needs besides the ears.
 NOSE_TIP = "9.3"
 OUTER_EYE_CORNERS = ("3.7", "3.12")
@@ -381,8 +381,6 @@ def _texture(head: HeadModel, camera: Camera, photo: np.ndarray, projected: dict
         elif p.name.startswith(("mouth", "tongue")):
             cavity[p.vertex_slice] = True
             filled[p.face_slice] = False
-        elif p.rigid:
-            filled[p.face_slice] = False  # the eyes take the photo but do not open its region
     fpi = head.feature_points
     front = head.vertices[fpi[NOSE_TIP]] if NOSE_TIP in fpi else None
     axis = None

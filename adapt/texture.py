@@ -24,7 +24,8 @@ silhouette shows):
    the back cannot avoid it); an open neck has none, and a closed one has it at the bottom of
    the neck, which no view within the paper's limits shows.
 3. **Fill colour.** Every texture pixel outside the photo-textured region (the rasterised
-   triangles whose three vertices take the photo fully, feathered by :data:`FEATHER_PX`) is
+   triangles whose three vertices take the photo fully, its edge smoothed and feathered over
+   :data:`FEATHER_FRACTION` of the region's radius, at least :data:`FEATHER_PX`) is
    painted by its row: hair colour above the eye line, skin colour below the mouth line, a
    linear blend between. The skin colour is the median of the cheek and forehead patches of the
    photo, the hair colour the median of a patch above the hairline (11.1), both sampled at the
@@ -53,6 +54,10 @@ FACING_AXIS = -0.6
 RING_FACTOR = 1.12
 #: Feather width of the photo region's edge, pixels.
 FEATHER_PX = 3
+#: Feather width of the photo region's edge as a fraction of the region's radius.
+FEATHER_FRACTION = 0.03
+#: Texture sides are padded to multiples of this (GL's default row alignment is 4 bytes).
+SIDE_MULTIPLE = 4
 #: Smallest margin added around the photo, pixels.
 MIN_MARGIN_PX = 24
 
@@ -242,7 +247,8 @@ def build_texture(
     hi = np.maximum(uv_px.max(axis=0), centre + ring) + 4.0
     need = max(-lo[0], -lo[1], hi[0] - (w - 1), hi[1] - (h - 1), 0.0)
     margin = int(np.ceil(max(need, MIN_MARGIN_PX)))
-    big_h, big_w = h + 2 * margin, w + 2 * margin
+    big_h = -(-(h + 2 * margin) // SIDE_MULTIPLE) * SIDE_MULTIPLE
+    big_w = -(-(w + 2 * margin) // SIDE_MULTIPLE) * SIDE_MULTIPLE
 
     # colour blocks in the top-left corner (outside the ring by construction of the margin)
     teeth_px = np.array([_BLOCK / 2 - margin, _BLOCK / 2 - margin]) - 0.5
@@ -266,7 +272,8 @@ def build_texture(
     if len(tri):
         # the photo region: rasterise the photo-only triangles, feather, blend inside its box
         tri_px = proj[tri] + margin
-        pad = FEATHER_PX + 2
+        sigma = max(float(FEATHER_PX), FEATHER_FRACTION * radius)
+        pad = int(np.ceil(3 * sigma)) + 2
         x0 = int(max(np.floor(tri_px[..., 0].min()) - pad, margin))
         y0 = int(max(np.floor(tri_px[..., 1].min()) - pad, margin))
         x1 = int(min(np.ceil(tri_px[..., 0].max()) + pad + 1, margin + w))
@@ -277,10 +284,12 @@ def build_texture(
             pts = np.round((tri_px - [x0, y0]) * (1 << shift)).astype(np.int32)
             cv2.fillPoly(mask, list(pts.reshape(-1, 3, 1, 2)), 255, lineType=cv2.LINE_8,
                          shift=shift)
-            alpha = mask.astype(np.float32) * np.float32(1.0 / 255.0)
-            if FEATHER_PX > 0:
-                k = 2 * FEATHER_PX + 1
-                alpha = cv2.GaussianBlur(alpha, (k, k), 0) * (mask > 0)
+            # blur, then keep the inner half: the staircase of triangle edges becomes a smooth
+            # curve and the photo fades out just inside it (nothing outside the region leaks in)
+            blur = cv2.GaussianBlur(mask.astype(np.float32) * np.float32(1.0 / 255.0), (0, 0),
+                                    sigma / 2.0)
+            alpha = np.clip(2.0 * blur - 1.0, 0.0, 1.0).astype(np.float32)
+            alpha = alpha * alpha * (np.float32(3.0) - np.float32(2.0) * alpha)
             crop = photo[y0 - margin : y1 - margin, x0 - margin : x1 - margin]
             fill = image[y0:y1, x0:x1]
             image[y0:y1, x0:x1] = cv2.blendLinear(

@@ -461,7 +461,7 @@ def _spacing_mm(p: np.ndarray) -> np.ndarray:
     """Target vertex spacing (mm) at skin points p: dense on the face, sparse at the back."""
     face = np.array([0.0, -12.0, 78.0])
     d = np.linalg.norm((p - face) * np.array([1.0, 0.85, 1.0]), axis=1)
-    h = 6.3 + 9.0 * _smoothstep(42.0, 125.0, d)
+    h = 6.5 + 9.5 * _smoothstep(42.0, 125.0, d)
     ear = np.array([72.0, 3.0, -14.0])
     de = np.minimum(np.linalg.norm(p - ear, axis=1), np.linalg.norm(p - _mirror(ear), axis=1))
     return np.minimum(h, 7.0 + 0.16 * de)
@@ -515,6 +515,37 @@ def boundary_loops(faces: np.ndarray) -> list[list[int]]:
             u = nxt[u]
         loops.append(loop)
     return loops
+
+
+def _zipper(a: list[int], b: list[int], pos: np.ndarray) -> list[tuple[int, int, int]]:
+    """Triangles between two open polylines a and b (shared end vertices allowed), always
+    advancing along the shorter new diagonal. Orientation is fixed later."""
+    tris = []
+    i = j = 0
+    while i < len(a) - 1 or j < len(b) - 1:
+        if i == len(a) - 1:
+            step_a = False
+        elif j == len(b) - 1:
+            step_a = True
+        else:
+            step_a = (np.linalg.norm(pos[a[i + 1]] - pos[b[j]])
+                      <= np.linalg.norm(pos[b[j + 1]] - pos[a[i]]))
+        if step_a:
+            t = (a[i], b[j], a[i + 1])
+            i += 1
+        else:
+            t = (a[i], b[j], b[j + 1])
+            j += 1
+        if len(set(t)) == 3:
+            tris.append(t)
+    return tris
+
+
+def _orient_radial(f: tuple[int, int, int], pos: np.ndarray) -> tuple[int, int, int]:
+    """Orient a skin triangle so that its normal points away from CENTER."""
+    a, b, c = pos[f[0]], pos[f[1]], pos[f[2]]
+    n = np.cross(b - a, c - a)
+    return f if n @ ((a + b + c) / 3 - CENTER) > 0 else (f[0], f[2], f[1])
 
 
 def _stitch(prev_loop: list[int], next_loop: list[int]) -> list[tuple[int, int, int]]:
@@ -673,7 +704,6 @@ def build_skin() -> dict:
     openings = {
         "eye_l": idx_of(eye_ring_l),
         "eye_r": idx_of(_mirror(eye_ring_l)),
-        "mouth": idx_of(slit_poly),
         "ear_root_l": root_idx_l,
         "ear_root_r": root_idx_r,
     }
@@ -688,7 +718,33 @@ def build_skin() -> dict:
         inside = _inside_polygon(p2, poly)
         sel = np.nonzero(member)[0][inside]
         keep[sel] = False
+    # the mouth: drop every face touching the lip rows, refill with strips between the rows
+    corner_ids = idx_of(np.array([corner_r, lips["corner"]]))
+    cband_ids = idx_of(np.array([_mirror(lips["corner_band"]), lips["corner_band"]]))
+    row = {k: idx_of(full(lips[k])) for k in ("upper", "lower", "outer_upper", "outer_lower",
+                                              "band_upper", "band_lower")}
+    interior = set(corner_ids) | set(row["upper"]) | set(row["lower"]) | set(
+        row["outer_upper"]) | set(row["outer_lower"])
+    keep &= ~np.array([any(int(v) in interior for v in f) for f in faces])
     faces = faces[keep]
+    cr, cl = corner_ids
+    br, bl = cband_ids
+    hole = next(lp for lp in boundary_loops(faces) if br in lp)
+    if bl not in hole or row["band_upper"][0] not in hole or row["band_lower"][0] not in hole:
+        raise RuntimeError("the mouth hole is not bounded by the lip band rows")
+    ib, jb = hole.index(br), hole.index(bl)
+    chain1 = hole[ib:jb + 1] if ib < jb else hole[ib:] + hole[:jb + 1]
+    chain2 = hole[jb:ib + 1] if jb < ib else hole[jb:] + hole[:ib + 1]
+    chain2 = chain2[::-1]  # both from br to bl
+    top, bottom = (chain1, chain2) if row["band_upper"][0] in chain1 else (chain2, chain1)
+    fill = []
+    fill += _zipper(top, [cr] + row["outer_upper"] + [cl], pos)
+    fill += _zipper([cr] + row["outer_upper"] + [cl], [cr] + row["upper"] + [cl], pos)
+    fill += _zipper([cr] + row["lower"] + [cl], [cr] + row["outer_lower"] + [cl], pos)
+    fill += _zipper([cr] + row["outer_lower"] + [cl], bottom, pos)
+    fill = [_orient_radial(f, pos) for f in fill]
+    faces = np.concatenate([faces, np.array(fill, dtype=np.int64)])
+    openings["mouth"] = idx_of(slit_poly)
 
     loops = boundary_loops(faces)
     expect = {frozenset(openings[k]) for k in openings}
@@ -973,6 +1029,9 @@ def build_generic_head() -> HeadModel:
     for i, nmx in enumerate(skin["names"]):
         if nmx and nmx[0].isdigit():
             fps[nmx] = i
+    # the lip corners are shared by the inner and the outer lip contour
+    fps["2.4"] = fps["8.3"]
+    fps["2.5"] = fps["8.4"]
     fps["3.5"] = parts[1].vertex_start  # front pole of the left eyeball = pupil centre
     fps["3.6"] = parts[2].vertex_start
     # teeth: 9.10 upper incisor bottom middle, 9.11 lower incisor top middle (outer face)

@@ -373,7 +373,8 @@ def _fmt(x: float) -> str:
 
 
 def _material_name(part: str) -> str:
-    return f"mat_{part}"
+    # trimesh names the geometry of an OBJ after its material: keep them equal to the parts
+    return part
 
 
 def obj_text(head: HeadModel, *, mtl_name: str = "head.mtl") -> str:

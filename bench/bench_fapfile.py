@@ -71,12 +71,14 @@ def timed(fn, repeats: int) -> float:
 
 def memory_probe(path: Path) -> tuple[float, float]:
     """(peak RSS MB of a child that only imports, peak RSS MB of a child that reads path)."""
+    # VmHWM (peak RSS of this process image; ru_maxrss would carry the parent's over exec)
     code = (
-        "import resource, sys\n"
+        "import sys\n"
         "from mpeg4face.fap.fapfile import read_fap\n"
         "if sys.argv[1] == 'read':\n"
         "    s = read_fap(sys.argv[2])\n"
-        "print(resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024)\n"
+        "hwm = [l for l in open('/proc/self/status') if l.startswith('VmHWM:')][0]\n"
+        "print(int(hwm.split()[1]) / 1024)\n"
     )
     out = []
     for mode in ("import", "read"):

@@ -10,6 +10,12 @@ from collections.abc import Iterator
 from pathlib import Path
 
 
+def _umask() -> int:
+    mask = os.umask(0)
+    os.umask(mask)
+    return mask
+
+
 @contextlib.contextmanager
 def atomic_path(path: str | Path) -> Iterator[Path]:
     """Yield a temporary path beside ``path``; rename it onto ``path`` only on success.
@@ -24,6 +30,9 @@ def atomic_path(path: str | Path) -> Iterator[Path]:
     tmp = Path(tmp_name)
     try:
         yield tmp
+        if tmp.exists():
+            # mkstemp creates 0600; give the result the mode a plain open() would.
+            os.chmod(tmp, 0o666 & ~_umask())
         os.replace(tmp, path)
     finally:
         if tmp.exists():
@@ -46,6 +55,7 @@ def atomic_directory(path: str | Path) -> Iterator[Path]:
         yield tmp
         for item in sorted(tmp.rglob("*")):
             if item.is_file():
+                os.chmod(item, 0o666 & ~_umask())
                 target = path / item.relative_to(tmp)
                 target.parent.mkdir(parents=True, exist_ok=True)
                 os.replace(item, target)

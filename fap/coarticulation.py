@@ -106,7 +106,9 @@ def _filled(track: VisemeTrack, end_ms: int) -> list[tuple[int, int, int]]:
     return out
 
 
-def dominances(track: VisemeTrack, times_ms: np.ndarray, *, end_ms: int | None = None) -> np.ndarray:
+def dominances(
+    track: VisemeTrack, times_ms: np.ndarray, *, end_ms: int | None = None
+) -> np.ndarray:
     """(n_times, 15) float64: summed dominance of each viseme class at each time."""
     t = np.asarray(times_ms, np.float64)
     dom = np.zeros((t.size, 15), np.float64)
@@ -122,7 +124,9 @@ def dominances(track: VisemeTrack, times_ms: np.ndarray, *, end_ms: int | None =
         before = np.clip(a - tt, 0.0, None)
         after = np.clip(tt - b, 0.0, None)
         x = np.where(before > 0, before / tau_a, after / tau_c)  # distance in units of tau
-        w = np.where(x < SUPPORT, 0.5 * (1.0 + np.cos(np.pi * np.minimum(x, SUPPORT) / SUPPORT)), 0.0)
+        w = np.where(
+            x < SUPPORT, 0.5 * (1.0 + np.cos(np.pi * np.minimum(x, SUPPORT) / SUPPORT)), 0.0
+        )
         dom[lo:hi, v] += p.alpha * np.exp(-x) * w
     return dom
 

@@ -127,20 +127,28 @@ _MASK_CACHE_LIMIT = 4096
 _TRAILING_COMMENT = re.compile(r"(?:^|\s)#")
 
 
+_DIGIT = np.zeros(256, bool)
+_DIGIT[ord("0") : ord("9") + 1] = True
+_SPACE = np.zeros(256, bool)
+_SPACE[[ord(c) for c in " \t\n\r\v\f"]] = True
+
+
 def _plain_signs(block: str) -> bool:
-    """True if every '-' in ``block`` starts a token and is followed by a digit, and there is
-    no '+'. numpy's text parser would split "1-2" into two numbers and read "- 2" as -2; blocks
-    with such tokens take the exact per-line path instead. (Counting is much faster than a
-    regular expression over the block.)"""
-    if "+" in block:
+    """True if ``block`` is ASCII and every '+'/'-' in it starts a token and is followed by a
+    digit. numpy's text parser would split "1-2" into two numbers and read "- 2" as -2; blocks
+    with such tokens take the exact per-line path instead. (Vectorised: a regular expression
+    or str.count over the block costs more than numpy's parse of it.)"""
+    try:
+        raw = np.frombuffer(block.encode("ascii"), np.uint8)
+    except UnicodeEncodeError:
         return False
-    minus = block.count("-")
-    if not minus:
+    signs = np.flatnonzero((raw == 45) | (raw == 43))
+    if not signs.size:
         return True
-    leading = block.count(" -") + block.count("\t-") + block.count("\n-") + block.startswith("-")
-    if leading != minus:
+    if signs[-1] + 1 >= raw.size or not _DIGIT[raw[signs + 1]].all():
         return False
-    return not ("- " in block or "-\t" in block or "-\n" in block or block.endswith("-"))
+    before = signs[signs > 0] - 1  # a sign at the very start of the block has nothing before
+    return bool(_SPACE[raw[before]].all())
 
 
 class FAPFileWarning(UserWarning):

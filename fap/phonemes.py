@@ -144,9 +144,7 @@ def lookup(symbol: str, alphabet: str) -> tuple[tuple[int, ...], str | None]:
     miss = "".join(c for c in s if c not in _STRIP_ON_MISS[alphabet])
     if alphabet == "ipa":
         known_chars = set("".join(table))
-        miss = "".join(
-            c if c in known_chars else unicodedata.normalize("NFD", c)[0] for c in miss
-        )
+        miss = "".join(c if c in known_chars else unicodedata.normalize("NFD", c)[0] for c in miss)
     if miss in table:
         return table[miss], None
     if not miss:
@@ -160,9 +158,7 @@ def lookup(symbol: str, alphabet: str) -> tuple[tuple[int, ...], str | None]:
     if parts and not unknown and _COMPOSITIONAL[alphabet]:
         return tuple(targets), None
     if not parts:
-        return (0,), (
-            f"unknown {alphabet} phoneme {symbol!r}; using viseme 0 (neutral) for it"
-        )
+        return (0,), (f"unknown {alphabet} phoneme {symbol!r}; using viseme 0 (neutral) for it")
     note = f", dropping {''.join(unknown)!r}" if unknown else ""
     return tuple(targets), (
         f"unknown {alphabet} phoneme {symbol!r}; read as {' + '.join(parts)}{note}"

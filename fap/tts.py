@@ -139,7 +139,9 @@ class _Engine:
     def __init__(self) -> None:
         import espeakng_loader
 
-        self.lib = ctypes.CDLL(str(espeakng_loader.get_library_path()))
+        lib_path = str(espeakng_loader.get_library_path())
+        self.lib = ctypes.CDLL(lib_path)
+        _warn_if_other_espeak_loaded(lib_path)
         self.data_path = str(espeakng_loader.get_data_path())
         lib = self.lib
         lib.espeak_Initialize.argtypes = [ctypes.c_int, ctypes.c_int, ctypes.c_char_p, ctypes.c_int]
@@ -166,9 +168,7 @@ class _Engine:
         lib.espeak_Info.argtypes = [ctypes.c_void_p]
         lib.espeak_Info.restype = ctypes.c_char_p
         options = _INITIALIZE_PHONEME_EVENTS | _INITIALIZE_PHONEME_IPA | _INITIALIZE_DONT_EXIT
-        rate = lib.espeak_Initialize(
-            _AUDIO_OUTPUT_SYNCHRONOUS, 0, self.data_path.encode(), options
-        )
+        rate = lib.espeak_Initialize(_AUDIO_OUTPUT_SYNCHRONOUS, 0, self.data_path.encode(), options)
         if rate <= 0:
             raise RuntimeError(f"espeak_Initialize failed with data path {self.data_path}")
         self.sample_rate = int(rate)
@@ -187,7 +187,9 @@ class _Engine:
             event = events[i]
             if event.type == _EVENT_PHONEME:
                 raw = bytes(event.id.string).split(b"\0", 1)[0]
-                self._events.append((_EVENT_PHONEME, event.audio_position, raw.decode("utf-8", "replace")))
+                self._events.append(
+                    (_EVENT_PHONEME, event.audio_position, raw.decode("utf-8", "replace"))
+                )
             elif event.type in (_EVENT_END, _EVENT_MSG_TERMINATED):
                 self._events.append((event.type, event.audio_position, ""))
             i += 1
@@ -222,12 +224,35 @@ class _Engine:
         self._chunks = []
         self._events = []
         data = text.encode("utf-8")
-        err = self.lib.espeak_Synth(data, len(data) + 1, 0, _POS_CHARACTER, 0, _CHARS_UTF8, None, None)
+        err = self.lib.espeak_Synth(
+            data, len(data) + 1, 0, _POS_CHARACTER, 0, _CHARS_UTF8, None, None
+        )
         if err != _EE_OK:
             raise RuntimeError(f"espeak_Synth failed with error {err}")
         samples = np.concatenate(self._chunks) if self._chunks else np.zeros(0, np.int16)
         events, self._events, self._chunks = self._events, [], []
         return samples.astype(np.int16, copy=False), events
+
+
+def _warn_if_other_espeak_loaded(ours: str) -> None:
+    """Warn when another libespeak-ng is mapped into this process (Linux ``/proc/self/maps``):
+    both share the SONAME, so the handle we got may be the other one, with other data paths."""
+    import os
+    import warnings
+
+    try:
+        with open("/proc/self/maps", encoding="utf-8", errors="replace") as maps:
+            paths = {ln.split()[-1] for ln in maps if "libespeak-ng" in ln and "/" in ln}
+    except OSError:
+        return
+    others = {p for p in paths if os.path.realpath(p) != os.path.realpath(ours)}
+    if others:
+        warnings.warn(
+            f"another eSpeak NG library is loaded in this process ({', '.join(sorted(others))}); "
+            "do not load Debian's libespeak-ng and espeakng-loader's together",
+            RuntimeWarning,
+            stacklevel=3,
+        )
 
 
 def _parse_languages(ptr: int | None) -> tuple[str, ...]:
@@ -345,7 +370,9 @@ def write_phonemes_json(speech: Speech, path: str | Path) -> Path:
         "sample_rate": speech.sample_rate,
         "duration_ms": speech.duration_ms,
     }
-    lines = ["{"] + [f"  {json.dumps(k)}: {json.dumps(v, ensure_ascii=False)}," for k, v in head.items()]
+    lines = ["{"] + [
+        f"  {json.dumps(k)}: {json.dumps(v, ensure_ascii=False)}," for k, v in head.items()
+    ]
     items = [
         json.dumps({"phoneme": p, "start_ms": a, "end_ms": b}, ensure_ascii=False)
         for p, a, b in speech.phonemes
@@ -375,5 +402,7 @@ def write_wav(speech: Speech, path: str | Path) -> Path:
 
     path = Path(path)
     with atomic_path(path) as tmp:
-        soundfile.write(str(tmp), speech.samples, speech.sample_rate, subtype="PCM_16", format="WAV")
+        soundfile.write(
+            str(tmp), speech.samples, speech.sample_rate, subtype="PCM_16", format="WAV"
+        )
     return path

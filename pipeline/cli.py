@@ -42,15 +42,18 @@ def main(argv: list[str] | None = None) -> int:
         level=logging.INFO if args.verbose else logging.WARNING,
         format="%(levelname)s %(name)s: %(message)s",
     )
-    warnings.showwarning = _show_warning
     if not getattr(args, "func", None):
         parser.print_help()
         return 0 if args.command is None else 2
+    previous = warnings.showwarning
+    warnings.showwarning = _show_warning
     try:
         return int(args.func(args) or 0)
     except InputError as error:
         sys.stderr.write(f"error: {error}\n")
         return 2
+    finally:
+        warnings.showwarning = previous
 
 
 if __name__ == "__main__":

@@ -735,17 +735,20 @@ def _rgba01(color: Sequence[float] | None) -> np.ndarray:
 
 
 def _part_material(pyrender: Any, color: Sequence[float] | None, *, texture: Any = None,
-                   double_sided: bool = False, roughness: float = 0.75) -> Any:
-    """A dielectric material whose lit colour approximates the sRGB ``color``.
+                   double_sided: bool = False, roughness: float = 0.75, lit: bool = True) -> Any:
+    """A dielectric material whose colour approximates the sRGB ``color``.
 
-    pyrender's shader applies a 1/2.2 gamma to its output, so the base colour is converted from
-    sRGB to linear first.
+    pyrender's lit shader applies a 1/2.2 gamma to its output, so for lit rendering the base
+    colour is converted from sRGB to linear first; its flat (unlit) shader writes the base
+    colour as it is.
     """
     rgba = _rgba01(color)
     if texture is not None:
         base = np.ones(4)  # the texture carries the colour
-    else:
+    elif lit:
         base = np.r_[_srgb_to_linear(rgba[:3]), rgba[3]]
+    else:
+        base = rgba
     return pyrender.MetallicRoughnessMaterial(
         baseColorFactor=base, metallicFactor=0.0, roughnessFactor=roughness,
         baseColorTexture=texture, doubleSided=double_sided,
@@ -863,7 +866,8 @@ class HeadRenderer:
             vc = vc / 255.0 if np.issubdtype(vc.dtype, np.integer) else vc.astype(np.float64)
             if vc.shape[1] == 3:
                 vc = np.c_[vc, np.ones(len(vc))]
-            colors = np.c_[_srgb_to_linear(vc[:, :3]), vc[:, 3]].astype(np.float32)
+            rgb = _srgb_to_linear(vc[:, :3]) if self.lit else vc[:, :3]  # see _part_material
+            colors = np.c_[rgb, vc[:, 3]].astype(np.float32)
         self._colors = colors
         self._materials = []
         self._faces_local = []
@@ -881,7 +885,7 @@ class HeadRenderer:
                 color = (1.0, 1.0, 1.0, float(colors[part.vertex_start:part.vertex_stop, 3].min(
                     initial=1.0)))  # the vertex colours carry the colour
             self._materials.append(_part_material(
-                pyrender, color, texture=tex if is_textured else None,
+                pyrender, color, texture=tex if is_textured else None, lit=self.lit,
                 double_sided=any(word in part.name for word in DOUBLE_SIDED_PARTS)))
         if camera is None:
             camera = frame_points(v, aspect=self.renderer.width / self.renderer.height)

@@ -207,7 +207,9 @@ def readers() -> dict[str, VisemeReader]:
 
 def _unknown(what: str, path: Path | None, available: Iterable[str]) -> InputError:
     names = ", ".join(available) or "(none registered: reinstall mpeg4face)"
-    return InputError(f"{what}; supported formats: {names}; choose one with --format NAME", path=path)
+    return InputError(
+        f"{what}; supported formats: {names}; choose one with --format NAME", path=path
+    )
 
 
 def read_head(path: Path) -> str:

@@ -42,7 +42,9 @@ def _events(text: str, path: Path) -> list[tuple[object, int | None]]:
         doc = json.loads(text)
     except json.JSONDecodeError as error:
         if not text.lstrip().startswith("{"):
-            raise InputError(f"not valid JSON ({error.msg})", path=path, line=error.lineno) from None
+            raise InputError(
+                f"not valid JSON ({error.msg})", path=path, line=error.lineno
+            ) from None
         doc = None  # JSON lines
     if isinstance(doc, dict) and ("visemes" in doc or "events" in doc):
         doc = doc.get("visemes", doc.get("events"))
@@ -86,7 +88,9 @@ def read_azure(path: str | Path) -> VisemeTrack:
                 line=line,
             )
         if isinstance(offset, bool) or not isinstance(offset, int | float) or offset < 0:
-            raise InputError(f"AudioOffset {offset!r} must be non-negative ticks", path=path, line=line)
+            raise InputError(
+                f"AudioOffset {offset!r} must be non-negative ticks", path=path, line=line
+            )
         if isinstance(vid, bool) or not isinstance(vid, int):
             raise InputError(f"VisemeId {vid!r} must be an integer 0-21", path=path, line=line)
         targets = map_label(str(vid), table, what="Azure/SAPI viseme id", path=path, line=line)

@@ -32,7 +32,9 @@ def read_moho(path: str | Path, *, fps: float = FPS) -> VisemeTrack:
     path = Path(path)
     rows = [(n, ln.strip()) for n, ln in enumerate(read_text(path).splitlines(), 1) if ln.strip()]
     if not rows or rows[0][1] != HEADER:
-        raise InputError(f'not a MOHO switch file: the first line must be "{HEADER}"', path=path, line=1)
+        raise InputError(
+            f'not a MOHO switch file: the first line must be "{HEADER}"', path=path, line=1
+        )
     keys = []
     for number, line in rows[1:]:
         fields = line.split()
@@ -41,9 +43,13 @@ def read_moho(path: str | Path, *, fps: float = FPS) -> VisemeTrack:
         try:
             frame = int(fields[0])
         except ValueError:
-            raise InputError(f"frame {fields[0]!r} is not an integer", path=path, line=number) from None
+            raise InputError(
+                f"frame {fields[0]!r} is not an integer", path=path, line=number
+            ) from None
         if frame < 1:
-            raise InputError(f"frame {frame} must be 1 or more (frames are 1-based)", path=path, line=number)
+            raise InputError(
+                f"frame {frame} must be 1 or more (frames are 1-based)", path=path, line=number
+            )
         keys.append((frame, fields[1], number))
     if not keys:
         raise InputError("no switch keys after the header", path=path)
@@ -54,7 +60,12 @@ def read_moho(path: str | Path, *, fps: float = FPS) -> VisemeTrack:
         table.update(viseme_set("preston_blair"))
         what = "Preston Blair mouth"
     onsets = [
-        (int(round((frame - 1) * 1000.0 / fps)), name, map_label(name, table, what=what, path=path, line=n), n)
+        (
+            int(round((frame - 1) * 1000.0 / fps)),
+            name,
+            map_label(name, table, what=what, path=path, line=n),
+            n,
+        )
         for frame, name, n in keys
     ]
     segments = onsets_to_segments(onsets, path=path, last_ms=int(round(1000.0 / fps)))

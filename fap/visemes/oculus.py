@@ -41,7 +41,8 @@ def read_oculus(path: str | Path) -> VisemeTrack:
     path = Path(path)
     table = viseme_set("oculus")
     rows = [
-        (n, ln) for n, ln in enumerate(read_text(path).splitlines(), 1)
+        (n, ln)
+        for n, ln in enumerate(read_text(path).splitlines(), 1)
         if ln.strip() and not ln.lstrip().startswith("#")
     ]
     if not rows:
@@ -86,7 +87,8 @@ def read_oculus(path: str | Path) -> VisemeTrack:
         end = frames[k + 1][0] if k + 1 < len(frames) else t + max(step, 1)
         if end < t:
             raise InputError(
-                f"time goes backwards: frame at {end} ms follows {t} ms", path=path,
+                f"time goes backwards: frame at {end} ms follows {t} ms",
+                path=path,
                 line=frames[k + 1][2],
             )
         name = NAMES[v]

@@ -46,9 +46,7 @@ def track_to_json(track: VisemeTrack) -> dict:
         for a, b, v, lab in track.segments
     ]
     if track.phonemes is not None:
-        doc["phonemes"] = [
-            {"phoneme": p, "start_ms": s, "end_ms": e} for p, s, e in track.phonemes
-        ]
+        doc["phonemes"] = [{"phoneme": p, "start_ms": s, "end_ms": e} for p, s, e in track.phonemes]
     return doc
 
 

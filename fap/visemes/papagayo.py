@@ -38,7 +38,8 @@ class _Lines:
     def next(self, what: str) -> tuple[str, int]:
         if self.i >= len(self.lines):
             raise InputError(
-                f"the file ends while reading {what} (truncated?)", path=self.path,
+                f"the file ends while reading {what} (truncated?)",
+                path=self.path,
                 line=len(self.lines),
             )
         self.i += 1
@@ -49,7 +50,9 @@ class _Lines:
         try:
             return int(text), line
         except ValueError:
-            raise InputError(f"expected an integer for {what}, found {text!r}", path=self.path, line=line) from None
+            raise InputError(
+                f"expected an integer for {what}, found {text!r}", path=self.path, line=line
+            ) from None
 
 
 def _table() -> dict[str, tuple[int, ...]]:
@@ -65,7 +68,9 @@ def read_papagayo(path: str | Path) -> VisemeTrack:
     lines = _Lines(read_text(path), path)
     head, line = lines.next("the header")
     if not head.startswith("lipsync version"):
-        raise InputError('not a Papagayo file: the first line must be "lipsync version 1"', path=path, line=line)
+        raise InputError(
+            'not a Papagayo file: the first line must be "lipsync version 1"', path=path, line=line
+        )
     lines.next("the sound file name")
     fps, fps_line = lines.int("the frame rate")
     if fps <= 0:
@@ -83,7 +88,11 @@ def read_papagayo(path: str | Path) -> VisemeTrack:
             p_end, _ = lines.int("a phrase's end frame")
             n_words, _ = lines.int("a phrase's number of words")
             if p_end < p_start:
-                raise InputError(f"phrase ends (frame {p_end}) before it starts ({p_start})", path=path, line=pline)
+                raise InputError(
+                    f"phrase ends (frame {p_end}) before it starts ({p_start})",
+                    path=path,
+                    line=pline,
+                )
             keys = []
             for _w in range(n_words):
                 text, wline = lines.next("a word")
@@ -105,7 +114,9 @@ def read_papagayo(path: str | Path) -> VisemeTrack:
                     try:
                         frame = int(fields[0])
                     except ValueError:
-                        raise InputError(f"frame {fields[0]!r} is not an integer", path=path, line=kline) from None
+                        raise InputError(
+                            f"frame {fields[0]!r} is not an integer", path=path, line=kline
+                        ) from None
                     keys.append((frame, fields[1], kline))
             phrases.append((p_start, p_end, keys, pline))
     phrases.sort(key=lambda p: p[0])
@@ -125,7 +136,9 @@ def read_papagayo(path: str | Path) -> VisemeTrack:
         onsets.append((_ms(p_end + 1, fps), "rest", (0,), None))
         prev_end = p_end
     duration = _ms(n_frames, fps)
-    segments = onsets_to_segments(onsets, path=path, end_ms=max(duration, onsets[-1][0] if onsets else 0))
+    segments = onsets_to_segments(
+        onsets, path=path, end_ms=max(duration, onsets[-1][0] if onsets else 0)
+    )
     segments = [s for s in segments if not (s[3] == "rest" and s[2] == 0)]
     return VisemeTrack(segments=tuple(segments), source=str(path), duration_ms=duration)
 

@@ -49,7 +49,9 @@ def read_rhubarb_tsv(path: str | Path) -> VisemeTrack:
             )
         t = seconds_to_ms(fields[0], path, number)
         shape = fields[1].strip()
-        onsets.append((t, shape, map_label(shape, table, what=_WHAT, path=path, line=number), number))
+        onsets.append(
+            (t, shape, map_label(shape, table, what=_WHAT, path=path, line=number), number)
+        )
     if len(onsets) < 2:
         raise InputError("need at least one cue and the end line", path=path)
     end_ms = onsets[-1][0]
@@ -109,7 +111,9 @@ def read_rhubarb_xml(path: str | Path) -> VisemeTrack:
         a = seconds_to_ms(attrs["start"], path, line)
         b = seconds_to_ms(attrs["end"], path, line)
         shape = cue.get("value", "")
-        intervals.append((a, b, shape, map_label(shape, table, what=_WHAT, path=path, line=line), line))
+        intervals.append(
+            (a, b, shape, map_label(shape, table, what=_WHAT, path=path, line=line), line)
+        )
     duration = None
     if state["duration"] is not None:
         duration = seconds_to_ms(state["duration"][0], path, state["duration"][1])
@@ -137,7 +141,9 @@ def read_rhubarb_json(path: str | Path) -> VisemeTrack:
         a = seconds_to_ms(cue["start"], path, line)
         b = seconds_to_ms(cue["end"], path, line)
         shape = str(cue["value"])
-        intervals.append((a, b, shape, map_label(shape, table, what=_WHAT, path=path, line=line), line))
+        intervals.append(
+            (a, b, shape, map_label(shape, table, what=_WHAT, path=path, line=line), line)
+        )
     duration = None
     meta = doc.get("metadata")
     if isinstance(meta, dict) and meta.get("duration") is not None:

@@ -67,7 +67,9 @@ class _Tokens:
         k, value, line = self.items[self.i]
         if k != kind:
             expected = {"num": "a number", "str": "a quoted string", "flag": "<exists>"}[kind]
-            raise InputError(f"expected {expected} for {what}, found {value!r}", path=self.path, line=line)
+            raise InputError(
+                f"expected {expected} for {what}, found {value!r}", path=self.path, line=line
+            )
         self.i += 1
         return value, line
 
@@ -76,7 +78,9 @@ def _read_tiers(path: Path) -> tuple[list[dict], float]:
     tok = _Tokens(read_text(path), path)
     file_type, line = tok.take("str", "the file type")
     if file_type != "ooTextFile":
-        raise InputError('not a Praat text file (expected File type = "ooTextFile")', path=path, line=line)
+        raise InputError(
+            'not a Praat text file (expected File type = "ooTextFile")', path=path, line=line
+        )
     klass, line = tok.take("str", "the object class")
     if klass != "TextGrid":
         raise InputError(f"object class is {klass!r}, not a TextGrid", path=path, line=line)

@@ -1,9 +1,72 @@
-"""``mpeg4face head info``."""
+"""``mpeg4face head info``: parts, control points and neutral FAPU of a head."""
 
 from __future__ import annotations
 
 import argparse
+from pathlib import Path
+
+from mpeg4face.pipeline.output import add_json_flag, emit
 
 
 def register(sub: argparse._SubParsersAction) -> None:
     """Add ``head info`` to the ``head`` subparsers."""
+    parser = sub.add_parser(
+        "info",
+        help="print vertex/face counts per part, control points and neutral FAPU",
+        description="Describe a head: vertex and face counts per part, the default control "
+        "points of adaptation (with reasons), and the neutral FAPU distances in mm.",
+    )
+    parser.add_argument(
+        "obj",
+        nargs="?",
+        type=Path,
+        default=None,
+        help="a head OBJ written by mpeg4face (default: the generic head)",
+    )
+    add_json_flag(parser)
+    parser.set_defaults(func=run)
+
+
+def head_report(head) -> dict:
+    """The report dictionary of ``head info`` for a :class:`HeadModel`."""
+    fapu = head.fapu()
+    return {
+        "name": head.name,
+        "parts": [
+            {"name": p.name, "vertices": p.vertex_count, "faces": p.face_count,
+             "rigid": p.rigid}
+            for p in head.parts
+        ],
+        "total": {"vertices": int(len(head.vertices)), "faces": int(len(head.faces))},
+        "feature_points": len(head.feature_points),
+        "control_points": [
+            {"fp": fp, "reason": head.control_reasons.get(fp, "")} for fp in head.control_points
+        ],
+        "calibration_ear_points": list(head.calibration_ear_points),
+        "fapu_mm": {k: round(v, 3) for k, v in fapu.as_dict().items()},
+    }
+
+
+def _text(report: dict) -> str:
+    lines = [f"head: {report['name']}", "", f"{'part':<14}{'vertices':>10}{'faces':>8}  rigid"]
+    for p in report["parts"]:
+        lines.append(f"{p['name']:<14}{p['vertices']:>10}{p['faces']:>8}  {'yes' if p['rigid'] else 'no'}")
+    t = report["total"]
+    lines.append(f"{'total':<14}{t['vertices']:>10}{t['faces']:>8}")
+    lines += ["", f"feature points: {report['feature_points']}",
+              f"control points ({len(report['control_points'])}):"]
+    for c in report["control_points"]:
+        lines.append(f"  {c['fp']:<6} {c['reason']}")
+    lines.append(f"calibration ear points: {', '.join(report['calibration_ear_points'])}")
+    lines += ["", "neutral FAPU distances (mm):"]
+    for k, v in report["fapu_mm"].items():
+        lines.append(f"  {k:<7}{v:8.2f}")
+    return "\n".join(lines)
+
+
+def run(args: argparse.Namespace) -> int:
+    from mpeg4face.assets.head import load_generic_head, load_head_obj
+
+    head = load_generic_head() if args.obj is None else load_head_obj(args.obj)
+    emit(head_report(head), args, _text)
+    return 0

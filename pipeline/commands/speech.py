@@ -65,7 +65,9 @@ def register(sub: argparse._SubParsersAction) -> None:
     p.add_argument("-o", "--out", type=Path, help="output folder")
     p.add_argument("--voice", default=tts.DEFAULT_VOICE, help="eSpeak voice or language (en-us)")
     p.add_argument(
-        "--rate", type=int, default=tts.RATE_DEFAULT,
+        "--rate",
+        type=int,
+        default=tts.RATE_DEFAULT,
         help=f"words per minute, {tts.RATE_MIN}-{tts.RATE_MAX} (default {tts.RATE_DEFAULT})",
     )
     p.add_argument("--fps", type=float, default=25.0, help="FAP frame rate (default 25)")
@@ -102,7 +104,9 @@ def _read_text_arg(args: argparse.Namespace) -> str:
         try:
             text = args.text_file.read_text(encoding="utf-8")
         except OSError as error:
-            raise InputError(f"cannot read the text file: {error.strerror}", path=args.text_file) from None
+            raise InputError(
+                f"cannot read the text file: {error.strerror}", path=args.text_file
+            ) from None
         except UnicodeDecodeError:
             raise InputError("the text file is not UTF-8", path=args.text_file) from None
         if not text.strip():

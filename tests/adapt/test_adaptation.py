@@ -18,7 +18,7 @@ from mpeg4face.adapt.rbf import RBF_FUNCTIONS, largest_distance
 from mpeg4face.assets.head import HeadModel, HeadPart
 from mpeg4face.fap.errors import InputError
 
-PHOTO_CAM = Camera(1000.0, 2100.0, 1.0, 250.0, 265.0, (500, 520))
+PHOTO_CAM = Camera(1000.0, 1700.0, 1.0, 250.0, 265.0, (500, 520))
 
 
 def synthetic_head() -> HeadModel:

@@ -6,7 +6,6 @@ import math
 
 import numpy as np
 import pytest
-
 from mpeg4face.fap import tts
 from mpeg4face.fap.coarticulation import LIP_FAPS, visemes_to_faps
 from mpeg4face.fap.phonemes import lip_gap_model, viseme_targets
@@ -54,7 +53,9 @@ def test_every_bilabial_reaches_lip_closure(bilabial_speech, fps):
 
 def test_short_bilabial_between_frames_still_closes():
     # a 12 ms p that no 25-fps frame instant falls into (frames at 40 and 80 ms)
-    track = VisemeTrack(segments=((0, 45, 10, "a"), (45, 57, 1, "p"), (57, 200, 10, "a")), duration_ms=200)
+    track = VisemeTrack(
+        segments=((0, 45, 10, "a"), (45, 57, 1, "p"), (57, 200, 10, "a")), duration_ms=200
+    )
     stream = visemes_to_faps(track, fps=25)
     mid, _ = gaps_mm(stream)
     assert frames_of(45, 57, 25, stream.n_frames) == [1]  # nearest to 51 ms
@@ -130,7 +131,9 @@ def test_coarticulation_blends_and_anticipates_rounding():
     su = VisemeTrack(segments=((0, 200, 7, "s"), (200, 400, 14, "u")))
     s = visemes_to_faps(su, fps=100)  # frame i = 10 i ms
     protrude = s.values[:, 16]  # FAP 17 push_t_lip
-    assert protrude[5] < 0.1 * viseme_targets()[14][17] and protrude[5] < protrude[15] < protrude[19]
+    assert (
+        protrude[5] < 0.1 * viseme_targets()[14][17] and protrude[5] < protrude[15] < protrude[19]
+    )
     assert protrude[19] > 0.3 * viseme_targets()[14][17]  # 10 ms before the u
     assert np.all(np.diff(protrude[10:30].astype(int)) >= 0)  # smooth, monotone transition
     ata = VisemeTrack(segments=((0, 200, 10, "a"), (200, 240, 4, "t"), (240, 440, 10, "a")))
@@ -148,7 +151,11 @@ def test_inputs_not_mutated_and_stream_is_frozen(bilabial_speech):
 
 
 def test_real_files_give_streams_as_long_as_the_file(shared_data):
-    for sub in ("rhubarb/rhubarb_README_hi.json", "papagayo/lame.pgo", "textgrid/mfa_tests_mfa_michael.TextGrid"):
+    for sub in (
+        "rhubarb/rhubarb_README_hi.json",
+        "papagayo/lame.pgo",
+        "textgrid/mfa_tests_mfa_michael.TextGrid",
+    ):
         track = read_visemes(shared_data / "visemes" / sub)
         stream = visemes_to_faps(track, fps=24)
         assert math.isclose(stream.duration_ms, track.end_ms, abs_tol=1000 / 24)

@@ -502,3 +502,21 @@ def test_write_unknown_dialect_and_atomicity(tmp_path: Path, monkeypatch) -> Non
         write_fap(small_stream(), target)
     assert target.read_text() == "old"
     assert sorted(p.name for p in tmp_path.iterdir()) == ["x.fap"]
+
+
+@pytest.mark.parametrize(
+    ("block", "plain"),
+    [
+        ("0 -2 3\n1 +4 5", True),
+        ("-1 2\n\t-3 -4", True),
+        ("0 1-2", False),
+        ("0 - 3", False),
+        ("0 1 -", False),
+        ("0 1+2", False),
+        ("0 --2", False),
+        ("0 \u00a0-2", False),
+        ("0 1 2", True),
+    ],
+)
+def test_sign_check_of_the_vectorised_path(block: str, plain: bool) -> None:
+    assert fapfile._plain_signs(block) is plain

@@ -7,7 +7,6 @@ import json
 import warnings
 
 import pytest
-
 from mpeg4face.fap.errors import InputError
 from mpeg4face.fap.visemes import VisemeTrack, detect_format, read_visemes
 from mpeg4face.fap.visemes.ours import read_visemes_json, write_visemes_json
@@ -22,10 +21,15 @@ def _read(path, name):
 
 
 def test_polly_mary(shared_data):
-    path = shared_data / "visemes/polly/polly_doc_example1_MaryLamb_Joanna_viseme_word_sentence.jsonl"
+    path = (
+        shared_data / "visemes/polly/polly_doc_example1_MaryLamb_Joanna_viseme_word_sentence.jsonl"
+    )
     t = _read(path, "polly")
     assert t.segments[:4] == (
-        (6, 73, 1, "p"), (73, 180, 11, "E"), (180, 292, 9, "r"), (292, 373, 12, "i"),
+        (6, 73, 1, "p"),
+        (73, 180, 11, "E"),
+        (180, 292, 9, "r"),
+        (292, 373, 12, "i"),
     )
     assert t.segments[-2:] == ((964, 1082, 10, "a"), (1082, 1182, 1, "p"))  # last: 100 ms
     assert len(t.segments) == 13
@@ -33,13 +37,18 @@ def test_polly_mary(shared_data):
 
 
 def test_polly_metahumans(shared_data):
-    t = _read(shared_data / "visemes/polly/aws-samples_amazon-polly-metahumans_human.jsonl", "polly")
+    t = _read(
+        shared_data / "visemes/polly/aws-samples_amazon-polly-metahumans_human.jsonl", "polly"
+    )
     assert [s[2] for s in t.segments] == [5, 12, 14, 1, 11, 4, 0]
     assert t.segments[-1] == (500, 600, 0, "sil")
 
 
 def test_polly_without_visemes_is_an_error(shared_data):
-    path = shared_data / "visemes/polly/polly_doc_example2_MaryLamb_Joanna_ssml_sentence_word_ssml.jsonl"
+    path = (
+        shared_data
+        / "visemes/polly/polly_doc_example2_MaryLamb_Joanna_ssml_sentence_word_ssml.jsonl"
+    )
     with pytest.raises(InputError, match="no viseme speech marks"):
         read_visemes(path, format="polly")
 
@@ -50,7 +59,10 @@ def test_polly_without_visemes_is_an_error(shared_data):
 def test_rhubarb_three_exports_agree(shared_data, name, fmt):
     t = _read(shared_data / f"visemes/rhubarb/rhubarb_README_hi.{name}", fmt)
     assert t.segments == (
-        (0, 50, 0, "X"), (50, 270, 10, "D"), (270, 310, 11, "C"), (310, 430, 7, "B"),
+        (0, 50, 0, "X"),
+        (50, 270, 10, "D"),
+        (270, 310, 11, "C"),
+        (310, 430, 7, "B"),
         (430, 470, 0, "X"),
     )
     assert t.end_ms == 470
@@ -59,26 +71,51 @@ def test_rhubarb_three_exports_agree(shared_data, name, fmt):
 def test_textgrid_mfa_ipa(shared_data):
     t = _read(shared_data / "visemes/textgrid/mfa_tests_mfa_michael.TextGrid", "textgrid")
     assert "ipa" in t.source and "phones" in t.source
-    assert t.segments[:4] == ((0, 110, 1, "m"), (110, 200, 10, "ɑ"), (200, 230, 8, "n"), (230, 330, 4, "tʲ"))
+    assert t.segments[:4] == (
+        (0, 110, 1, "m"),
+        (110, 200, 10, "ɑ"),
+        (200, 230, 8, "n"),
+        (230, 330, 4, "tʲ"),
+    )
     # the diphthong aj is split: first a (10), then j (12)
     assert (1030, 1090, 10, "aj") in t.segments and (1090, 1150, 12, "aj") in t.segments
     assert t.segments[-1] == (1200, 1359, 9, "ɚ")
     assert t.end_ms == 1359
 
 
+def test_textgrid_utf16_reads_like_utf8(shared_data, tmp_path):
+    src = shared_data / "visemes/textgrid/mfa_tests_mfa_michael.TextGrid"
+    path = tmp_path / "u16.TextGrid"
+    path.write_bytes(src.read_text("utf-8").encode("utf-16"))  # with BOM, as Praat writes it
+    assert read_visemes(path).segments == read_visemes(src).segments
+
+
 def test_textgrid_arpabet_with_unknown_label_warns(shared_data):
     path = shared_data / "visemes/textgrid/praatio_bobby_phones.TextGrid"
-    with pytest.warns(UserWarning, match=r"praatio_bobby_phones.TextGrid:\d+: unknown arpabet phoneme 'PT'; read as P \+ T"):
+    with pytest.warns(
+        UserWarning,
+        match=r"praatio_bobby_phones.TextGrid:\d+: unknown arpabet phoneme 'PT'; read as P \+ T",
+    ):
         t = _read(path, "textgrid")
     assert "arpabet" in t.source
-    assert t.segments[:4] == ((12, 65, 0, ""), (65, 84, 1, "B"), (84, 233, 10, "AA1"), (233, 279, 1, "B"))
+    assert t.segments[:4] == (
+        (12, 65, 0, ""),
+        (65, 84, 1, "B"),
+        (84, 233, 10, "AA1"),
+        (233, 279, 1, "B"),
+    )
     assert [s[2] for s in t.segments if s[3] == "PT"] == [1, 4]
     assert [s for s in t.segments if s[3] == "JH"] == [(910, 980, 6, "JH")]
 
 
 def test_textgrid_short_format_ipa(shared_data):
     t = _read(shared_data / "visemes/textgrid/praatio_mary.TextGrid", "textgrid")
-    assert t.segments[:4] == ((0, 315, 0, ""), (315, 385, 1, "m"), (385, 491, 11, "ə"), (491, 569, 9, "r"))
+    assert t.segments[:4] == (
+        (0, 315, 0, ""),
+        (315, 385, 1, "m"),
+        (385, 491, 11, "ə"),
+        (491, 569, 9, "r"),
+    )
     assert (984, 1016, 3, "θ") in t.segments and (1115, 1233, 13, "œ") in t.segments
     assert t.end_ms == 1870
 
@@ -86,7 +123,12 @@ def test_textgrid_short_format_ipa(shared_data):
 def test_textgrid_sppas_sampa(shared_data):
     t = _read(shared_data / "visemes/textgrid/praatio_sppas_output_bobby.TextGrid", "textgrid")
     assert "PhonAlign" in t.source and "sampa" in t.source
-    assert t.segments[:4] == ((0, 30, 0, "#"), (30, 70, 1, "b"), (70, 200, 10, "A"), (200, 290, 1, "b"))
+    assert t.segments[:4] == (
+        (0, 30, 0, "#"),
+        (30, 70, 1, "b"),
+        (70, 200, 10, "A"),
+        (200, 290, 1, "b"),
+    )
     assert (620, 670, 3, "D") in t.segments and (890, 960, 6, "dZ") in t.segments
     assert (960, 1150, 9, "3:r") in t.segments
 
@@ -99,7 +141,12 @@ def test_textgrid_without_phone_tier(shared_data):
 def test_papagayo_lame(shared_data):
     t = _read(shared_data / "visemes/papagayo/lame.pgo", "papagayo")
     # 24 fps: frame 2 = 83 ms; O holds until the next phoneme (frame 8 = 333 ms)
-    assert t.segments[:4] == ((83, 333, 13, "O"), (333, 375, 7, "etc"), (375, 458, 10, "AI"), (458, 500, 7, "etc"))
+    assert t.segments[:4] == (
+        (83, 333, 13, "O"),
+        (333, 375, 7, "etc"),
+        (375, 458, 10, "AI"),
+        (458, 500, 7, "etc"),
+    )
     # the phrase's last phoneme MBP (frame 31) holds through the end frame 35, then rest
     assert (1292, 1500, 1, "MBP") in t.segments
     second = [s for s in t.segments if s[0] >= 1500][0]
@@ -120,7 +167,12 @@ def test_papagayo_two_voices_merge_in_time(shared_data):
 def test_espeak_events(shared_data, kind):
     t = _read(shared_data / f"visemes/espeak/espeak_en-us_mary_{kind}.events.json", "espeak-events")
     assert [s[:3] for s in t.segments[:6]] == [
-        (0, 84, 1), (84, 200, 11), (200, 255, 9), (255, 312, 12), (312, 375, 5), (375, 447, 10),
+        (0, 84, 1),
+        (84, 200, 11),
+        (200, 255, 9),
+        (255, 312, 12),
+        (312, 375, 5),
+        (375, 447, 10),
     ]
     assert t.segments[-2][:3] == (1089, 1212, 1)
     assert t.end_ms == 1219  # 26882 samples at 22050 Hz
@@ -151,14 +203,20 @@ def test_azure_json_array(tmp_path):
     path.write_text(json.dumps(events, indent=2))
     t = _read(path, "azure")
     assert t.segments == (
-        (50, 100, 0, "0"), (100, 150, 1, "21"), (150, 200, 10, "11"), (200, 250, 12, "11"),
-        (250, 300, 4, "19"), (300, 400, 0, "0"),
+        (50, 100, 0, "0"),
+        (100, 150, 1, "21"),
+        (150, 200, 10, "11"),
+        (200, 250, 12, "11"),
+        (250, 300, 4, "19"),
+        (300, 400, 0, "0"),
     )
 
 
 def test_azure_json_lines_snake_case(tmp_path):
     path = tmp_path / "az.jsonl"
-    path.write_text('{"audio_offset": 0, "viseme_id": 18}\n{"audio_offset": 800000, "viseme_id": 7}\n')
+    path.write_text(
+        '{"audio_offset": 0, "viseme_id": 18}\n{"audio_offset": 800000, "viseme_id": 7}\n'
+    )
     t = _read(path, "azure")
     assert t.segments == ((0, 80, 2, "18"), (80, 180, 14, "7"))
 
@@ -171,7 +229,9 @@ def test_azure_object_with_visemes_key(tmp_path):
 
 def test_azure_errors(tmp_path):
     path = tmp_path / "az.json"
-    path.write_text('[\n  {"AudioOffset": 900000, "VisemeId": 1},\n  {"AudioOffset": 100000, "VisemeId": 2}\n]')
+    path.write_text(
+        '[\n  {"AudioOffset": 900000, "VisemeId": 1},\n  {"AudioOffset": 100000, "VisemeId": 2}\n]'
+    )
     with pytest.raises(InputError, match=r"az.json:3: time goes backwards"):
         read_visemes(path)
     path.write_text('[\n  {"AudioOffset": 0, "VisemeId": 22}\n]')
@@ -197,7 +257,12 @@ def test_oculus_frames(tmp_path):
     rows = [(0, 0), (10, 1), (20, 1), (30, 10), (40, 10), (50, 14)]
     path.write_text(OCULUS_HEADER + "".join(f"{t},{_weights(v)}\n" for t, v in rows))
     t = _read(path, "oculus")
-    assert t.segments == ((0, 10, 0, "sil"), (10, 30, 1, "PP"), (30, 50, 10, "aa"), (50, 60, 14, "ou"))
+    assert t.segments == (
+        (0, 10, 0, "sil"),
+        (10, 30, 1, "PP"),
+        (30, 50, 10, "aa"),
+        (50, 60, 14, "ou"),
+    )
 
 
 def test_oculus_seconds_tabs_and_column_order(tmp_path):
@@ -208,7 +273,14 @@ def test_oculus_seconds_tabs_and_column_order(tmp_path):
     row1 = ["0"] * 15
     row1[names.index("FF")] = "1"
     path.write_text(
-        "time\t" + "\t".join(names) + "\n" + "0.0\t" + "\t".join(row0) + "\n0.02\t" + "\t".join(row1) + "\n"
+        "time\t"
+        + "\t".join(names)
+        + "\n"
+        + "0.0\t"
+        + "\t".join(row0)
+        + "\n0.02\t"
+        + "\t".join(row1)
+        + "\n"
     )
     assert read_visemes(path).segments == ((0, 20, 11, "E"), (20, 40, 2, "FF"))
 
@@ -225,7 +297,13 @@ def test_moho_dat(tmp_path):
     path.write_text("MohoSwitch1\n1 rest\n7 MBP\n10 AI\n16 etc\n25 rest\n")
     t = _read(path, "moho")
     # 24 fps, frame 1 = 0 ms
-    assert t.segments == ((0, 250, 0, "rest"), (250, 375, 1, "MBP"), (375, 625, 10, "AI"), (625, 1000, 7, "etc"), (1000, 1042, 0, "rest"))
+    assert t.segments == (
+        (0, 250, 0, "rest"),
+        (250, 375, 1, "MBP"),
+        (375, 625, 10, "AI"),
+        (625, 1000, 7, "etc"),
+        (1000, 1042, 0, "rest"),
+    )
 
 
 def test_moho_rhubarb_letters(tmp_path):
@@ -277,7 +355,7 @@ def test_our_json_errors(tmp_path):
         read_visemes(path, format="json")
 
 
-# ----------------------------------------------------------------------------- broken real-format files
+# ------------------------------------------------------------------ broken real-format files
 
 
 def test_truncated_textgrid_names_the_last_line(shared_data, tmp_path):
@@ -285,7 +363,11 @@ def test_truncated_textgrid_names_the_last_line(shared_data, tmp_path):
     cut = "\n".join(text.splitlines()[:40]) + "\n"
     path = tmp_path / "cut.TextGrid"
     path.write_text(cut)
-    with pytest.raises(InputError, match=r"cut.TextGrid:40: the file ends while reading interval 7 xmax of tier 'phone' \(truncated\?\)"):
+    with pytest.raises(
+        InputError,
+        match=r"cut.TextGrid:40: the file ends while reading interval 7 xmax of tier 'phone' "
+        r"\(truncated\?\)",
+    ):
         read_visemes(path)
 
 
@@ -302,18 +384,31 @@ def test_textgrid_malformed_value(shared_data, tmp_path):
     text = (shared_data / "visemes/textgrid/praatio_mary.TextGrid").read_text("utf-8")
     lines = text.splitlines()
     k = lines.index("0.4906833231456586")  # the end of interval 3
-    lines[k] = '"oops"' 
+    lines[k] = '"oops"'
     path = tmp_path / "bad.TextGrid"
     path.write_text("\n".join(lines))
-    with pytest.raises(InputError, match=r"bad.TextGrid:20: expected a number for interval 3 xmax of tier 'phone', found 'oops'"):
+    with pytest.raises(
+        InputError,
+        match=r"bad.TextGrid:20: expected a number for interval 3 xmax of tier 'phone', "
+        r"found 'oops'",
+    ):
         read_visemes(path)
 
 
 def test_polly_malformed_and_unordered(shared_data, tmp_path):
-    lines = (shared_data / "visemes/polly/polly_doc_example1_MaryLamb_Joanna_viseme_word_sentence.jsonl").read_text().splitlines()
+    lines = (
+        (
+            shared_data
+            / "visemes/polly/polly_doc_example1_MaryLamb_Joanna_viseme_word_sentence.jsonl"
+        )
+        .read_text()
+        .splitlines()
+    )
     path = tmp_path / "p.jsonl"
     path.write_text("\n".join(lines[:5] + ['{"time":1, "type":"viseme", "value":"k"}'] + lines[5:]))
-    with pytest.raises(InputError, match=r"p.jsonl:6: time goes backwards: 'k' at 1 ms comes after 180 ms"):
+    with pytest.raises(
+        InputError, match=r"p.jsonl:6: time goes backwards: 'k' at 1 ms comes after 180 ms"
+    ):
         read_visemes(path)
     path.write_text("\n".join(lines[:7] + [lines[7][:20]]))
     with pytest.raises(InputError, match=r"p.jsonl:8: not a JSON speech mark"):
@@ -350,7 +445,9 @@ def test_papagayo_truncated_and_backwards(shared_data, tmp_path):
     text = (shared_data / "visemes/papagayo/lame.pgo").read_text()
     path = tmp_path / "t.pgo"
     path.write_text("\n".join(text.splitlines()[:30]))
-    with pytest.raises(InputError, match=r"t.pgo:30: the file ends while reading .* \(truncated\?\)"):
+    with pytest.raises(
+        InputError, match=r"t.pgo:30: the file ends while reading .* \(truncated\?\)"
+    ):
         read_visemes(path)
     path.write_text(text.replace("\t\t\t\t9 AI\n", "\t\t\t\t1 AI\n"))
     with pytest.raises(InputError, match=r"t.pgo:17: time goes backwards: 'AI'"):
@@ -358,7 +455,9 @@ def test_papagayo_truncated_and_backwards(shared_data, tmp_path):
 
 
 def test_espeak_events_error(shared_data, tmp_path):
-    doc = json.loads((shared_data / "visemes/espeak/espeak_en-us_mary_ipa.events.json").read_text("utf-8"))
+    doc = json.loads(
+        (shared_data / "visemes/espeak/espeak_en-us_mary_ipa.events.json").read_text("utf-8")
+    )
     doc["events"][5]["audio_position_ms"] = 10
     path = tmp_path / "e.json"
     path.write_text(json.dumps(doc, indent=1, ensure_ascii=False))
@@ -369,6 +468,10 @@ def test_espeak_events_error(shared_data, tmp_path):
 def test_readers_do_not_warn_on_clean_files(shared_data):
     with warnings.catch_warnings():
         warnings.simplefilter("error")
-        for sub in ("polly/aws-samples_amazon-polly-metahumans_human.jsonl", "textgrid/mfa_tests_mfa_michael.TextGrid",
-                    "textgrid/praatio_sppas_output_bobby.TextGrid", "papagayo/scared.pgo"):
+        for sub in (
+            "polly/aws-samples_amazon-polly-metahumans_human.jsonl",
+            "textgrid/mfa_tests_mfa_michael.TextGrid",
+            "textgrid/praatio_sppas_output_bobby.TextGrid",
+            "papagayo/scared.pgo",
+        ):
             assert read_visemes(shared_data / "visemes" / sub).segments

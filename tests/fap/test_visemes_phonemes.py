@@ -7,7 +7,6 @@ import warnings
 from importlib import resources
 
 import pytest
-
 from mpeg4face.fap.phonemes import (
     ALPHABETS,
     lookup,
@@ -22,7 +21,9 @@ from mpeg4face.fap.standard import VISEMES
 
 
 def test_tables_are_data_with_sources():
-    doc = json.loads(resources.files("mpeg4face.fap").joinpath("data/phoneme_visemes.json").read_text("utf-8"))
+    doc = json.loads(
+        resources.files("mpeg4face.fap").joinpath("data/phoneme_visemes.json").read_text("utf-8")
+    )
     assert set(doc["_sources"]) >= set(ALPHABETS)
     for alphabet in ALPHABETS:
         table = phoneme_table(alphabet)
@@ -42,14 +43,36 @@ def test_examples_of_the_standard_viseme_table():
 @pytest.mark.parametrize(
     "alphabet, symbol, expected",
     [
-        ("arpabet", "AA1", (10,)), ("arpabet", "ay2", (10, 12)), ("arpabet", "OW0", (13, 14)),
-        ("arpabet", "M", (1,)), ("arpabet", "DH", (3,)), ("arpabet", "sil", (0,)), ("arpabet", "sp", (0,)),
-        ("ipa", "ˈæ", (10,)), ("ipa", "oʊ", (13, 14)), ("ipa", "tʃ", (6,)), ("ipa", "t͡ʃ", (6,)),
-        ("ipa", "tʲ", (4,)), ("ipa", "ɔ̃", (13,)), ("ipa", "ə-", (11,)), ("ipa", "uː", (14,)),
-        ("ipa", "əl", (11, 8)), ("ipa", "ã", (10,)), ("ipa", "", (0,)), ("ipa", "ɡ", (5,)),
-        ("sampa", "3:r", (9,)), ("sampa", "dZ", (6,)), ("sampa", "aI", (10, 12)), ("sampa", "#", (0,)),
-        ("espeak", "'oU", (13, 14)), ("espeak", "h", (5,)), ("espeak", "@L", (11, 8)), ("espeak", "a#", (10,)),
-        ("espeak", ",e@", (11,)), ("espeak", "_:", (0,)), ("espeak", "E~", (11,)),
+        ("arpabet", "AA1", (10,)),
+        ("arpabet", "ay2", (10, 12)),
+        ("arpabet", "OW0", (13, 14)),
+        ("arpabet", "M", (1,)),
+        ("arpabet", "DH", (3,)),
+        ("arpabet", "sil", (0,)),
+        ("arpabet", "sp", (0,)),
+        ("ipa", "ˈæ", (10,)),
+        ("ipa", "oʊ", (13, 14)),
+        ("ipa", "tʃ", (6,)),
+        ("ipa", "t͡ʃ", (6,)),
+        ("ipa", "tʲ", (4,)),
+        ("ipa", "ɔ̃", (13,)),
+        ("ipa", "ə-", (11,)),
+        ("ipa", "uː", (14,)),
+        ("ipa", "əl", (11, 8)),
+        ("ipa", "ã", (10,)),
+        ("ipa", "", (0,)),
+        ("ipa", "ɡ", (5,)),
+        ("sampa", "3:r", (9,)),
+        ("sampa", "dZ", (6,)),
+        ("sampa", "aI", (10, 12)),
+        ("sampa", "#", (0,)),
+        ("espeak", "'oU", (13, 14)),
+        ("espeak", "h", (5,)),
+        ("espeak", "@L", (11, 8)),
+        ("espeak", "a#", (10,)),
+        ("espeak", ",e@", (11,)),
+        ("espeak", "_:", (0,)),
+        ("espeak", "E~", (11,)),
     ],
 )
 def test_lookup(alphabet, symbol, expected):
@@ -69,19 +92,32 @@ def test_unknown_symbols_warn_and_fall_back():
         assert phoneme_visemes("PT", "arpabet") == (1, 4)
     with pytest.warns(UserWarning, match=r"unknown ipa phoneme 'ʘa'; read as a, dropping 'ʘ'"):
         assert phoneme_visemes("ʘa", "ipa") == (10,)
-    with pytest.warns(UserWarning, match=r"unknown sampa phoneme '\$\$'; using viseme 0 \(neutral\)"):
+    with pytest.warns(
+        UserWarning, match=r"unknown sampa phoneme '\$\$'; using viseme 0 \(neutral\)"
+    ):
         assert phoneme_visemes("$$", "sampa") == (0,)
     assert lookup("XYZQ", "arpabet")[1] is not None
 
 
 def test_track_splits_diphthongs_and_warns_once():
-    phonemes = [("", 0, 100), ("AY1", 100, 301), ("PT", 301, 400), ("PT", 400, 500), ("M", 500, 560)]
+    phonemes = [
+        ("", 0, 100),
+        ("AY1", 100, 301),
+        ("PT", 301, 400),
+        ("PT", 400, 500),
+        ("M", 500, 560),
+    ]
     with pytest.warns(UserWarning) as record:
         t = phonemes_to_track(phonemes, alphabet="arpabet", source="s", duration_ms=600)
     assert len(record) == 1
     assert t.segments == (
-        (0, 100, 0, ""), (100, 200, 10, "AY1"), (200, 301, 12, "AY1"),
-        (301, 351, 1, "PT"), (351, 400, 4, "PT"), (400, 450, 1, "PT"), (450, 500, 4, "PT"),
+        (0, 100, 0, ""),
+        (100, 200, 10, "AY1"),
+        (200, 301, 12, "AY1"),
+        (301, 351, 1, "PT"),
+        (351, 400, 4, "PT"),
+        (400, 450, 1, "PT"),
+        (450, 500, 4, "PT"),
         (500, 560, 1, "M"),
     )
     assert t.phonemes == tuple(phonemes) and t.end_ms == 600
@@ -95,9 +131,16 @@ def test_split_evenly():
 def test_vendor_sets_follow_the_cross_walk():
     assert viseme_set("oculus") == {v.name: (v.number,) for v in VISEMES}
     polly = viseme_set("polly")
-    assert polly["p"] == (1,) and polly["t"] == (4,) and polly["@"] == (11,) and polly["sil"] == (0,)
+    assert (
+        polly["p"] == (1,) and polly["t"] == (4,) and polly["@"] == (11,) and polly["sil"] == (0,)
+    )
     azure = viseme_set("azure")
-    assert len(azure) == 22 and azure["21"] == (1,) and azure["11"] == (10, 12) and azure["9"] == (10, 14)
+    assert (
+        len(azure) == 22
+        and azure["21"] == (1,)
+        and azure["11"] == (10, 12)
+        and azure["9"] == (10, 14)
+    )
     assert viseme_set("rhubarb")["A"] == (1,) and viseme_set("preston_blair")["MBP"] == (1,)
     with pytest.raises(ValueError, match="unknown viseme set"):
         viseme_set("nope")
@@ -117,6 +160,8 @@ def test_viseme_targets_shape_and_conventions():
     assert max(range(15), key=gap) == 10  # aa opens most
     assert 400 <= t[10][3] <= 600  # open_jaw within the magnitudes of real files (<= 573)
     assert t[12][6] > 0 and t[12][7] > 0  # ih spreads both corners outward
-    assert t[14][6] < 0 and t[14][7] < 0 and t[14][16] > 100 and t[14][17] > 100  # ou rounds, protrudes
+    assert (
+        t[14][6] < 0 and t[14][7] < 0 and t[14][16] > 100 and t[14][17] > 100
+    )  # ou rounds, protrudes
     assert t[2][16] < 0  # f v: lower lip drawn back under the upper teeth
     assert all(abs(x) <= 1146 for v in t.values() for x in v.values())

@@ -8,7 +8,6 @@ import textwrap
 
 import numpy as np
 import pytest
-
 from mpeg4face.fap import visemes
 from mpeg4face.fap.errors import InputError
 from mpeg4face.fap.visemes import (
@@ -22,8 +21,17 @@ from mpeg4face.fap.visemes import (
 )
 
 BUILT_IN = {
-    "json", "polly", "azure", "oculus", "rhubarb-tsv", "rhubarb-xml", "rhubarb-json",
-    "textgrid", "papagayo", "moho", "espeak-events",
+    "json",
+    "polly",
+    "azure",
+    "oculus",
+    "rhubarb-tsv",
+    "rhubarb-xml",
+    "rhubarb-json",
+    "textgrid",
+    "papagayo",
+    "moho",
+    "espeak-events",
 }
 
 
@@ -40,7 +48,8 @@ def test_built_in_readers_come_through_entry_points():
 @pytest.fixture()
 def fake_plugin(tmp_path, monkeypatch):
     """A plugin package on sys.path, announced by a fake entry point."""
-    (tmp_path / "fake_visemes_plugin.py").write_text(textwrap.dedent("""
+    (tmp_path / "fake_visemes_plugin.py").write_text(
+        textwrap.dedent("""
         from pathlib import Path
         from mpeg4face.fap.visemes import VisemeReader, VisemeTrack
 
@@ -54,7 +63,8 @@ def fake_plugin(tmp_path, monkeypatch):
             sniff=lambda head: head.startswith("FAKEVISEMES"), read=read,
         )
         NOT_A_READER = 42
-    """))
+    """)
+    )
     monkeypatch.syspath_prepend(str(tmp_path))
     real = importlib.metadata.entry_points
 
@@ -64,7 +74,9 @@ def fake_plugin(tmp_path, monkeypatch):
             group = visemes.ENTRY_POINT_GROUP
             eps.append(importlib.metadata.EntryPoint("fake", "fake_visemes_plugin:READER", group))
             eps.append(importlib.metadata.EntryPoint("broken", "no_such_module_xyz:READER", group))
-            eps.append(importlib.metadata.EntryPoint("wrong", "fake_visemes_plugin:NOT_A_READER", group))
+            eps.append(
+                importlib.metadata.EntryPoint("wrong", "fake_visemes_plugin:NOT_A_READER", group)
+            )
         return eps
 
     monkeypatch.setattr(importlib.metadata, "entry_points", entry_points)
@@ -90,16 +102,25 @@ def test_plugin_usable_from_the_cli(fake_plugin, tmp_path, capsys):
 
     path = fake_plugin / "b.dat"
     path.write_text("FAKEVISEMES\n0 400 10\n")
-    assert main(["visemes-to-fap", str(path), "--format", "fake", "-o", str(tmp_path / "b.fap")]) == 0
+    assert (
+        main(["visemes-to-fap", str(path), "--format", "fake", "-o", str(tmp_path / "b.fap")]) == 0
+    )
     assert read_fap(tmp_path / "b.fap").n_frames == 10
 
 
 def test_unknown_format_lists_supported_ones(tmp_path):
-    with pytest.raises(InputError, match=r"unknown viseme format 'nope'; supported formats: azure, espeak-events, json, moho"):
+    with pytest.raises(
+        InputError,
+        match=r"unknown viseme format 'nope'; supported formats: azure, espeak-events, json, moho",
+    ):
         get_reader("nope")
     path = tmp_path / "x.json"
     path.write_text('{"hello": 1}')
-    with pytest.raises(InputError, match=r"x.json: cannot tell the format of this file; supported formats: .*textgrid; choose one with --format NAME"):
+    with pytest.raises(
+        InputError,
+        match=r"x.json: cannot tell the format of this file; supported formats: .*textgrid; "
+        r"choose one with --format NAME",
+    ):
         read_visemes(path)
     with pytest.raises(InputError, match=r"no such file"):
         read_visemes(tmp_path / "missing.json")
@@ -122,11 +143,31 @@ def test_unknown_format_lists_supported_ones(tmp_path):
     ],
 )
 def test_detection_by_suffix_and_content(tmp_path, name, head):
-    expected = ["json", "polly", "azure", "oculus", "rhubarb-tsv", "rhubarb-xml", "rhubarb-json",
-                "textgrid", "papagayo", "moho", "espeak-events"]
+    expected = [
+        "json",
+        "polly",
+        "azure",
+        "oculus",
+        "rhubarb-tsv",
+        "rhubarb-xml",
+        "rhubarb-json",
+        "textgrid",
+        "papagayo",
+        "moho",
+        "espeak-events",
+    ]
     index = [
-        '{"format"', '{"time"', '[{"Audio', "time_ms", "0.00", "<?xml", '{"metadata"',
-        "File type", "lipsync", "MohoSwitch1", '{"events"',
+        '{"format"',
+        '{"time"',
+        '[{"Audio',
+        "time_ms",
+        "0.00",
+        "<?xml",
+        '{"metadata"',
+        "File type",
+        "lipsync",
+        "MohoSwitch1",
+        '{"events"',
     ]
     path = tmp_path / name
     path.write_text(head)
@@ -137,7 +178,16 @@ def test_detection_by_suffix_and_content(tmp_path, name, head):
 def test_track_validation_and_sampling():
     t = VisemeTrack(segments=((10, 50, 1, "m"), (60, 100, 10, "a")), source="t")
     assert t.end_ms == 100
-    assert t.viseme_at(np.array([0, 10, 49, 50, 55, 60, 99, 100])).tolist() == [0, 1, 1, 0, 0, 10, 10, 0]
+    assert t.viseme_at(np.array([0, 10, 49, 50, 55, 60, 99, 100])).tolist() == [
+        0,
+        1,
+        1,
+        0,
+        0,
+        10,
+        10,
+        0,
+    ]
     assert VisemeTrack(segments=t.segments, duration_ms=300).end_ms == 300
     with pytest.raises(ValueError, match="before the previous end"):
         VisemeTrack(segments=((0, 50, 1, "m"), (40, 60, 2, "f")))
@@ -163,7 +213,9 @@ def test_agreement():
 def test_espeak_and_polly_agreement_on_mary(shared_data):
     """The figure the benchmark reports: same sentence, two TTS engines."""
     a = read_visemes(shared_data / "visemes/espeak/espeak_en-us_mary_ipa.events.json")
-    b = read_visemes(shared_data / "visemes/polly/polly_doc_example1_MaryLamb_Joanna_viseme_word_sentence.jsonl")
+    b = read_visemes(
+        shared_data / "visemes/polly/polly_doc_example1_MaryLamb_Joanna_viseme_word_sentence.jsonl"
+    )
     strict = viseme_agreement(a, b)
     assert strict == pytest.approx(524 / 1219)
     merged = viseme_agreement(a, b, equivalent=[{4, 8}])  # Polly's t = t d n l

@@ -381,3 +381,26 @@ def test_bench_table_lists_every_method():
     rows = [{"case": "egl msaa", "ms": 20.0}, {"case": "egl no-msaa", "ms": 10.0}]
     text = module.format_table(rows, baseline="egl msaa")
     assert "egl no-msaa" in text and "2.00x" in text and "1.00x" in text
+
+
+def test_unlit_parts_and_vertex_colours_show_their_srgb_colours(renderer, synthetic_head):
+    head = synthetic_head
+    eye = head.feature_points["3.5"]
+    nose = head.feature_points["9.3"]
+    with HeadRenderer.from_head(head, renderer=renderer, lit=False) as hr:
+        image = hr.render()
+        uv, _ = hr.camera.project(head.vertices[[eye, nose]], SIZE, SIZE)
+    px = [image[r, c] for c, r in np.floor(uv).astype(int)]
+    np.testing.assert_allclose(px[0], np.array(head.parts[1].color[:3]) * 255, atol=2)
+    np.testing.assert_allclose(px[1], np.array(head.parts[0].color[:3]) * 255, atol=2)
+    colors = np.tile(np.array([200, 180, 160, 255], np.uint8), (len(head.vertices), 1))
+    colors[head.parts[1].vertex_start:] = (20, 90, 200, 255)  # blue eyes
+    for lit in (False, True):
+        with HeadRenderer(head.vertices, head.faces, parts=head.parts, vertex_colors=colors,
+                          renderer=renderer, lit=lit) as hr:
+            image = hr.render()
+        c, r = np.floor(uv[0]).astype(int)
+        if not lit:
+            np.testing.assert_allclose(image[r, c], (20, 90, 200), atol=2)
+        else:
+            assert image[r, c][2] > image[r, c][1] > image[r, c][0]  # lit, still blue

@@ -4,7 +4,6 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
-
 from mpeg4face.render.views import (
     DEFAULT_VIEWS,
     View,
@@ -78,11 +77,14 @@ def test_views_rotate_about_fp_7_1(synthetic_views, synthetic_head):
                                    err_msg=name)
 
 
-def _visible(view_set, name, index, head):
+def _visible(view_set, name, index, head, tolerance=4.0):
+    """Visible within ``tolerance`` mm of the drawn surface (the overlay uses 1.5 % of the head
+    size, 4.2 mm for the generic head: its ear points 10.7/10.9 sit 3.3 mm under the surface
+    in profile)."""
     from mpeg4face.render.overlay import visible_points
 
     uv, depth = _project(view_set, name, head.vertices[[index]])
-    return bool(visible_points(uv, depth, view_set.depths[name], tolerance=2.0)[0])
+    return bool(visible_points(uv, depth, view_set.depths[name], tolerance=tolerance)[0])
 
 
 def test_ears_are_visible_beyond_the_cheeks_in_front(synthetic_views, synthetic_head):
@@ -145,3 +147,75 @@ def test_bad_views_write_nothing(tmp_path, synthetic_head, gl_backend):
     with pytest.raises(ValueError, match="view names repeat"):
         write_head_views(synthetic_head, out, views=views, size=32)
     assert not out.exists()
+
+
+# -- the shipped generic head ------------------------------------------------------------------
+
+
+@pytest.fixture(scope="module")
+def generic_head():
+    from mpeg4face.assets.head import load_generic_head
+
+    return load_generic_head()
+
+
+@pytest.fixture(scope="module")
+def generic_views(gl_backend, generic_head):
+    views = tuple(v for v in DEFAULT_VIEWS if v.name in ("front", "profile", "back"))
+    return render_head_view_set(generic_head, size=SIZE, views=views)
+
+
+def test_generic_head_front_is_symmetric_and_framed(generic_views):
+    mask = generic_views.depths["front"] > 0
+    assert 0.2 < mask.mean() < 0.6
+    assert mirror_iou(mask) > 0.97
+    assert not (mask[0].any() or mask[-1].any() or mask[:, 0].any() or mask[:, -1].any())
+
+
+def test_generic_head_ears_stick_out_beyond_the_cheeks(generic_views, generic_head):
+    head = generic_head
+    skin = next(p for p in head.parts if p.name == "skin")
+    v = head.vertices[skin.vertex_start:skin.vertex_stop]
+    tips = (int(np.argmax(v[:, 0])), int(np.argmin(v[:, 0])))  # the helix, lateral-most
+    depth = generic_views.depths["front"]
+    mouth_row = int(_project(generic_views, "front",
+                             head.vertices[[head.feature_points["8.3"]]])[0][0, 1])
+    cheek = np.nonzero(depth[mouth_row] > 0)[0]  # the cheeks' silhouette below the ears
+    for tip, side in zip(tips, (+1, -1), strict=True):
+        assert _visible(generic_views, "front", tip, head)
+        u = _project(generic_views, "front", v[[tip]])[0][0, 0]
+        assert side * (u - SIZE / 2) > 0  # the face's left ear on the image's right
+        edge = cheek.max() if side > 0 else cheek.min()
+        assert side * (u - edge) > 0.03 * SIZE
+    for fp in ("10.9", "10.10", "9.3", "3.5", "3.6"):
+        assert _visible(generic_views, "front", head.feature_points[fp], head), fp
+        assert not _visible(generic_views, "back", head.feature_points[fp], head), fp
+
+
+def test_generic_head_profile_shows_the_left_ear(generic_views, generic_head):
+    fp = generic_head.feature_points
+    assert _visible(generic_views, "profile", fp["10.9"], generic_head)
+    assert not _visible(generic_views, "profile", fp["10.10"], generic_head)
+
+
+def test_head_render_cli_writes_all_fourteen_pngs(tmp_path, gl_backend, capsys):
+    import json
+
+    from mpeg4face.pipeline.cli import main
+
+    out = tmp_path / "views"
+    assert main(["head", "render", "-o", str(out), "--size", "64", "--json"]) == 0
+    report = json.loads(capsys.readouterr().out)
+    names = sorted(p.name for p in out.iterdir())
+    assert names == sorted([s + ".png" for s in STEMS] + [s + "_fp.png" for s in STEMS])
+    assert sorted(report["files"]) == sorted(str(out / n) for n in names)
+    assert report["backend"] == gl_backend and report["size"] == 64
+    assert list(report["render_ms"]) == [v.name for v in DEFAULT_VIEWS]
+
+
+def test_head_render_cli_rejects_a_bad_size(tmp_path, capsys):
+    from mpeg4face.pipeline.cli import main
+
+    assert main(["head", "render", "-o", str(tmp_path / "x"), "--size", "4"]) == 2
+    assert "--size 4 is out of range" in capsys.readouterr().err
+    assert not (tmp_path / "x").exists()

@@ -1,0 +1,325 @@
+"""Accuracy and speed of the photo adaptation (calibration + RBF), on real annotated photos.
+
+    .venv/bin/python bench/bench_adapt.py [--data ../shared/data] [--repeat 200] [--quick]
+
+Accuracy (``faces/lfpw``: 4 photos with hand-corrected iBUG 68 points; ``faces/aflw2000``: the
+frontal image00050 and, separately, the near-frontal photos within our pose limits): adapt with
+the head's 18 controls, then compare the projected feature points that were annotated but were
+not controls with their annotation. NME = mean distance / outer-eye-corner distance (3.7-3.12
+as annotated). Tables: (a) calibration alone, (b) every RBF at radii 0.10 to 0.25, (c) the
+default; the camera distance sweep; the eos-comparable protocol (18 iBUG controls, 9 held-out
+iBUG points; eos 4.86 %, a 2-D similarity of its mean shape 4.88 %).
+
+Speed: median adaptation time of the generic head (no file IO) with and without the texture,
+and of the head subdivided to about 100 000 vertices (k-d tree path vs dense), beside targets.
+
+Skips cleanly (exit 0) when the data folder or the generic head is missing.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import statistics
+import sys
+import time
+import warnings
+from pathlib import Path
+
+import numpy as np
+
+REPO = Path(__file__).resolve().parents[1]
+if str(REPO.parent) not in sys.path:  # run from a checkout without installing
+    sys.path.insert(0, str(REPO.parent))
+
+from mpeg4face.adapt import adaptation as adaptation_module  # noqa: E402
+from mpeg4face.adapt.adaptation import DEFAULT_RADIUS, adapt_head  # noqa: E402
+from mpeg4face.adapt.camera import CAMERA_DISTANCE_MM  # noqa: E402
+from mpeg4face.adapt.estimate import Similarity2D, head_xy_image_axes  # noqa: E402
+from mpeg4face.adapt.formats import read_feature_points  # noqa: E402
+from mpeg4face.adapt.mappings import IBUG68_TO_FP  # noqa: E402
+from mpeg4face.adapt.photo import read_photo  # noqa: E402
+from mpeg4face.adapt.rbf import DEFAULT_RBF, RBF_FUNCTIONS  # noqa: E402
+from mpeg4face.assets.head import HeadModel, HeadPart  # noqa: E402
+
+RADII = (0.10, 0.15, 0.20, 0.25)
+DISTANCES_MM = (300.0, 450.0, 600.0, 1000.0, 2000.0, 1e6)
+#: eos-comparable protocol (1-based iBUG numbers); 1 and 17 calibrate the ears.
+EOS_CONTROLS_IBUG = (1, 17, 9, 31, 32, 36, 37, 40, 43, 46, 49, 55, 52, 58, 18, 27, 22, 23)
+EOS_HELD_OUT_IBUG = (20, 25, 34, 62, 63, 64, 66, 67, 68)
+EOS_NME = 4.86
+EOS_MEAN_SHAPE_NME = 4.88
+FRONTAL_AFLW = ("image00050",)
+NEAR_FRONTAL_AFLW = ("image00081", "image02283", "image03614")
+
+
+def load_photos(data: Path) -> list[dict]:
+    """The annotated photos: name, group ('frontal' / 'near-frontal'), photo, points."""
+    faces = data / "faces"
+    out = []
+    for pts in sorted((faces / "lfpw").glob("*.pts")):
+        out.append({"name": pts.stem.replace("lfpw_trainset_image_", "lfpw_"),
+                    "group": "frontal", "photo_path": pts.with_suffix(".png"), "pts": pts})
+    for stem in FRONTAL_AFLW + NEAR_FRONTAL_AFLW:
+        jpg = faces / "aflw2000" / f"{stem}.jpg"
+        if jpg.exists():
+            out.append({"name": stem, "group": "frontal" if stem in FRONTAL_AFLW else
+                        "near-frontal", "photo_path": jpg,
+                        "pts": faces / "aflw2000" / f"{stem}_pt3d68_xy.pts"})
+    for item in out:
+        item["photo"] = read_photo(item["photo_path"])
+        h, w = item["photo"].shape[:2]
+        item["points"] = read_feature_points(item["pts"], image_size=(w, h))
+    return out
+
+
+def nme(adaptation, points, held_out) -> float:
+    """Mean distance of the held-out projected FPs to their marks / outer eye distance, in %."""
+    eye = float(np.linalg.norm(points["3.7"] - points["3.12"]))
+    d = [np.linalg.norm(adaptation.feature_points_projected[fp] - points[fp]) for fp in held_out]
+    return 100.0 * float(np.mean(d)) / eye
+
+
+def held_out_fps(head: HeadModel, points, controls) -> list[str]:
+    marked = [fp for fp in points.ids() if fp not in points.estimated]
+    return [fp for fp in marked if fp in head.feature_points and fp not in set(controls)]
+
+
+def run(head, item, **options):
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        options.setdefault("max_pitch", 90.0)
+        options.setdefault("max_yaw", 90.0)
+        return adapt_head(head, item["photo"], item["points"], texture=False, **options)
+
+
+def table(title: str, header: list[str], rows: list[list]) -> None:
+    print(f"\n## {title}\n")
+    widths = [max(len(str(h)), *(len(_fmt(r[i])) for r in rows)) for i, h in enumerate(header)]
+    print("| " + " | ".join(str(h).ljust(w) for h, w in zip(header, widths, strict=True)) + " |")
+    print("|" + "|".join("-" * (w + 2) for w in widths) + "|")
+    for r in rows:
+        print("| " + " | ".join(_fmt(c).ljust(w) for c, w in zip(r, widths, strict=True)) + " |")
+
+
+def _fmt(x) -> str:  # noqa: ANN001
+    if isinstance(x, float):
+        return f"{x:.2f}"
+    return str(x)
+
+
+def accuracy(head: HeadModel, photos: list[dict], *, quick: bool) -> dict:
+    frontal = [p for p in photos if p["group"] == "frontal"]
+    controls = head.control_points
+    names = [p["name"] for p in photos]
+    results: dict = {}
+
+    def scores(**options) -> list[float]:
+        out = []
+        for item in photos:
+            a = run(head, item, controls=controls, **options)
+            out.append(nme(a, item["points"], held_out_fps(head, item["points"], controls)))
+        return out
+
+    def mean_frontal(values: list[float]) -> float:
+        return float(np.mean([v for v, p in zip(values, photos, strict=True)
+                              if p["group"] == "frontal"]))
+
+    calib = scores(rbf=None)
+    default = scores()
+    results["calibration"] = calib
+    results["default"] = default
+    held = {p["name"]: held_out_fps(head, p["points"], controls) for p in photos}
+    print(f"\ncontrols ({len(controls)}): {', '.join(controls)}")
+    print("held-out per photo: " + "; ".join(f"{k} {len(v)}" for k, v in held.items()))
+    rows = [[n, g, c, d] for n, g, c, d in zip(
+        names, [p["group"] for p in photos], calib, default, strict=True)]
+    rows.append(["mean (frontal)", "", mean_frontal(calib), mean_frontal(default)])
+    table(f"(a) calibration alone vs (c) default {DEFAULT_RBF} r={DEFAULT_RADIUS:g} "
+          "(NME % of outer eye distance, held-out annotated FPs)",
+          ["photo", "group", "(a) calibration", "(c) default"], rows)
+
+    funcs = [DEFAULT_RBF] if quick else list(RBF_FUNCTIONS)
+    grid = {}
+    rows = []
+    for name in funcs:
+        row = [name]
+        for r in RADII:
+            s = scores(rbf=name, radius=r)
+            grid[(name, r)] = s
+            row.append(mean_frontal(s))
+        rows.append(row)
+    table("(b) every function x radius: mean NME % on the frontal photos",
+          ["function", *[f"r={r:g}" for r in RADII]], rows)
+    best = min(grid, key=lambda k: mean_frontal(grid[k]))
+    print(f"\nbest: {best[0]} r={best[1]:g} -> {mean_frontal(grid[best]):.2f} %; "
+          f"default {DEFAULT_RBF} r={DEFAULT_RADIUS:g} -> {mean_frontal(default):.2f} %")
+    results["grid"] = {f"{k[0]}@{k[1]}": v for k, v in grid.items()}
+
+    rows = []
+    for dist in DISTANCES_MM:
+        s = scores(camera_distance_mm=dist)
+        rows.append([("orthographic (1e6)" if dist >= 1e5 else f"{dist:g}"), mean_frontal(s),
+                     float(np.mean(s))])
+    table(f"camera distance D (default {CAMERA_DISTANCE_MM:g} mm): mean NME %, default RBF",
+          ["D mm", "frontal", "all incl. near-frontal"], rows)
+    return results
+
+
+def eos_protocol(head: HeadModel, photos: list[dict]) -> None:
+    items = [p for p in photos if p["group"] == "frontal"]
+    ears = list(head.calibration_ear_points)
+    ctrl = ears + [IBUG68_TO_FP[i] for i in EOS_CONTROLS_IBUG if i in IBUG68_TO_FP]
+    held = [IBUG68_TO_FP[i] for i in EOS_HELD_OUT_IBUG]
+    missing = [fp for fp in ctrl + held if fp not in head.feature_points]
+    if missing:
+        print(f"\n(eos protocol skipped: the head lacks {', '.join(missing)})")
+        return
+    rows = []
+    for item in items:
+        pts = item["points"]
+        eye = float(np.linalg.norm(pts["3.7"] - pts["3.12"]))
+        # a 2-D similarity of the generic head's (x, -y) fitted on the marked controls
+        marked = [fp for fp in ctrl if fp in pts and fp not in pts.estimated]
+        pos = head.fp_positions()
+        sim = Similarity2D.from_estimate(head_xy_image_axes(np.array([pos[f] for f in marked])),
+                                         pts.array(marked))
+        sim_px = sim(head_xy_image_axes(np.array([pos[f] for f in held])))
+        sim_nme = 100.0 * float(np.linalg.norm(sim_px - pts.array(held), axis=1).mean()) / eye
+        calib = run(head, item, controls=ctrl, rbf=None)
+        ours = run(head, item, controls=ctrl)
+        rows.append([item["name"], sim_nme, nme(calib, pts, held), nme(ours, pts, held)])
+    mean = [float(np.mean([r[i] for r in rows])) for i in (1, 2, 3)]
+    rows.append(["mean", *mean])
+    rows.append(["eos 1.5 (reported)", EOS_MEAN_SHAPE_NME, "", EOS_NME])
+    table("eos-comparable: controls = iBUG " + ",".join(map(str, EOS_CONTROLS_IBUG))
+          + "; held out iBUG " + ",".join(map(str, EOS_HELD_OUT_IBUG)) + " (NME %)",
+          ["photo", "2-D similarity", "calibration", f"ours {DEFAULT_RBF}"], rows)
+    print(f"\nours / eos = {mean[2] / EOS_NME:.2f}; ours / eos mean-shape similarity = "
+          f"{mean[2] / EOS_MEAN_SHAPE_NME:.2f}")
+
+
+def subdivided_head(head: HeadModel, target: int = 100_000) -> HeadModel:
+    """``head`` with every part subdivided (midpoints) until it has about ``target`` vertices.
+
+    Original vertices keep their place at the start of each part, so feature points remap by the
+    part offsets.
+    """
+    import trimesh
+
+    parts_v = [head.part_vertices(p.name) for p in head.parts]
+    parts_f = [head.part_faces(p.name) for p in head.parts]
+    while sum(len(v) for v in parts_v) * 4 <= target:
+        pairs = [trimesh.remesh.subdivide(v, f) for v, f in zip(parts_v, parts_f, strict=True)]
+        parts_v, parts_f = [p[0] for p in pairs], [p[1] for p in pairs]
+    # subdivide part of the skin's faces to land near the target
+    need = target - sum(len(v) for v in parts_v)
+    if need > 0:
+        k = min(len(parts_f[0]), int(need / 1.6))
+        parts_v[0], parts_f[0] = trimesh.remesh.subdivide(parts_v[0], parts_f[0],
+                                                          face_index=np.arange(k))
+    new_parts, vs, fs = [], [], []
+    v0 = f0 = 0
+    remap = {}
+    for p, v, f in zip(head.parts, parts_v, parts_f, strict=True):
+        remap[p.name] = (p.vertex_start, v0)
+        new_parts.append(HeadPart(p.name, v0, v0 + len(v), f0, f0 + len(f), p.rigid, p.color))
+        vs.append(v)
+        fs.append(f + v0)
+        v0, f0 = v0 + len(v), f0 + len(f)
+    fps = {}
+    for fp, i in head.feature_points.items():
+        part = next(p for p in head.parts if p.vertex_start <= i < p.vertex_stop)
+        old, new = remap[part.name]
+        fps[fp] = i - old + new
+    return HeadModel(vertices=np.concatenate(vs), faces=np.concatenate(fs), parts=tuple(new_parts),
+                     feature_points=fps, pivots=head.pivots, control_points=head.control_points,
+                     calibration_ear_points=head.calibration_ear_points, name="subdivided")
+
+
+def median_ms(fn, repeat: int) -> tuple[float, dict]:
+    times, stages = [], []
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        fn()
+        for _ in range(repeat):
+            t = time.perf_counter()
+            a = fn()
+            times.append((time.perf_counter() - t) * 1000.0)
+            stages.append(a.timings_ms)
+    med = {k: statistics.median(s[k] for s in stages) for k in stages[0]}
+    return statistics.median(times), med
+
+
+def speed(head: HeadModel, item: dict, *, repeat: int) -> None:
+    photo, pts = item["photo"], item["points"]
+    big = subdivided_head(head)
+    n_big = len(big.vertices)
+    rows = []
+    geo, geo_st = median_ms(lambda: adapt_head(head, photo, pts, texture=False), repeat)
+    full, full_st = median_ms(lambda: adapt_head(head, photo, pts), repeat)
+    rows.append([f"generic head ({len(head.vertices)} v), no texture", geo, 2.0, geo / 2.0])
+    rows.append([f"generic head ({len(head.vertices)} v), with texture", full, 2.0, full / 2.0])
+    few = max(5, repeat // 10)
+    adaptation_module._CACHE.clear()
+    t = time.perf_counter()
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        adapt_head(big, photo, pts, texture=False)
+    cold = (time.perf_counter() - t) * 1000.0
+    big_geo, big_st = median_ms(lambda: adapt_head(big, photo, pts, texture=False), few)
+    limit = adaptation_module.TREE_MIN_VERTICES
+    adaptation_module.TREE_MIN_VERTICES = 10**9  # force the dense path
+    try:
+        big_dense, _ = median_ms(lambda: adapt_head(big, photo, pts, texture=False), few)
+    finally:
+        adaptation_module.TREE_MIN_VERTICES = limit
+    big_full, big_full_st = median_ms(lambda: adapt_head(big, photo, pts), few)
+    rows.append([f"{n_big} v, k-d tree, no texture", big_geo, 300.0, big_geo / 300.0])
+    rows.append([f"{n_big} v, dense, no texture", big_dense, 300.0, big_dense / 300.0])
+    rows.append([f"{n_big} v, k-d tree, with texture", big_full, 300.0, big_full / 300.0])
+    rows.append([f"{n_big} v, first call (hull + tree built)", cold, 300.0, cold / 300.0])
+    table(f"speed on {item['name']} (median of {repeat} / {few} runs, ms; no file IO)",
+          ["case", "median ms", "target ms", "median / target"], rows)
+    print(f"\ntree / dense on {n_big} v: {big_geo / big_dense:.2f}")
+    stage_rows = [[k, geo_st.get(k, 0.0), full_st.get(k, 0.0), big_st.get(k, 0.0),
+                   big_full_st.get(k, 0.0)] for k in full_st]
+    table("stage medians (ms)", ["stage", "generic", "generic+texture", f"{n_big} v",
+                                 f"{n_big} v+texture"], stage_rows)
+
+
+def main(argv: list[str] | None = None) -> int:
+    parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
+    parser.add_argument("--data", default=str(REPO.parent / "shared" / "data"),
+                        help="the shared data folder (default ../shared/data)")
+    parser.add_argument("--repeat", type=int, default=200, help="runs per speed median")
+    parser.add_argument("--quick", action="store_true", help="default function only, 30 runs")
+    parser.add_argument("--skip-speed", action="store_true")
+    parser.add_argument("--json", metavar="FILE", help="also write the accuracy numbers here")
+    parser.add_argument("--head", metavar="OBJ", help="a head OBJ (default: the generic head)")
+    args = parser.parse_args(argv)
+    data = Path(args.data)
+    if not (data / "faces").is_dir():
+        print(f"skipped: no shared data at {data} (pass --data DIR)")
+        return 0
+    try:
+        from mpeg4face.assets.head import load_generic_head, load_head_obj
+
+        head = load_head_obj(args.head) if args.head else load_generic_head()
+    except Exception as error:  # noqa: BLE001
+        print(f"skipped: the generic head does not load ({error})")
+        return 0
+    photos = load_photos(data)
+    print(f"# bench_adapt: {len(head.vertices)} vertices, {len(photos)} photos "
+          f"({sum(p['group'] == 'frontal' for p in photos)} frontal)")
+    results = accuracy(head, photos, quick=args.quick)
+    eos_protocol(head, photos)
+    if not args.skip_speed:
+        speed(head, photos[0], repeat=30 if args.quick else args.repeat)
+    if args.json:
+        Path(args.json).write_text(json.dumps(results, indent=1))
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())

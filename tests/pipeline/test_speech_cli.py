@@ -1,0 +1,248 @@
+"""`mpeg4face speak` and `mpeg4face visemes-to-fap`: outputs, durations, and bad input."""
+
+from __future__ import annotations
+
+import json
+
+import numpy as np
+import pytest
+import soundfile
+from mpeg4face.fap.fapfile import read_fap
+from mpeg4face.fap.visemes import read_visemes
+from mpeg4face.pipeline.cli import main
+
+
+def run(capsys, *argv):
+    rc = main([str(a) for a in argv])
+    out, err = capsys.readouterr()
+    return rc, out, err
+
+
+def test_speak_writes_the_four_files(tmp_path, capsys):
+    out = tmp_path / "out"
+    rc, stdout, _ = run(capsys, "speak", "Mary had a little lamb.", "-o", out, "--json")
+    assert rc == 0
+    report = json.loads(stdout)
+    assert sorted(p.name for p in out.iterdir()) == [
+        "phonemes.json",
+        "speech.fap",
+        "speech.wav",
+        "visemes.json",
+    ]
+    data, rate = soundfile.read(str(out / "speech.wav"), dtype="int16")
+    assert rate == 22050 and data.ndim == 1
+    audio_ms = round(1000 * len(data) / rate)
+    assert report["audio_ms"] == audio_ms
+    stream = read_fap(out / "speech.fap")
+    assert stream.fps == 25 and abs(stream.duration_ms - audio_ms) <= 40
+    assert stream.mask[:, 0].all() and stream.mask[:, 2].all()  # FAP 1 and open_jaw
+    phonemes = json.loads((out / "phonemes.json").read_text("utf-8"))
+    assert phonemes["duration_ms"] == audio_ms and phonemes["phonemes"][0]["phoneme"] == "m"
+    track = read_visemes(out / "visemes.json")
+    assert track.end_ms == audio_ms
+    assert track.segments[0] == (0, 84, 1, "m")
+    # the FAP stream's select1 follows the visemes in the middle of long segments
+    for a, b, v, _ in track.segments:
+        if b - a >= 120:
+            assert stream.viseme[round((a + b) / 2 / 40), 0] == v
+
+
+def test_speak_text_file_voice_rate_fps(tmp_path, capsys):
+    script = tmp_path / "script.txt"
+    script.write_text("Bonjour tout le monde.\n", encoding="utf-8")
+    out = tmp_path / "fr"
+    rc, stdout, _ = run(
+        capsys,
+        "speak",
+        "--text-file",
+        script,
+        "-o",
+        out,
+        "--voice",
+        "fr",
+        "--rate",
+        "200",
+        "--fps",
+        "30",
+    )
+    assert rc == 0 and "voice fr, rate 200" in stdout
+    stream = read_fap(out / "speech.fap")
+    info = soundfile.info(str(out / "speech.wav"))
+    assert stream.fps == 30
+    assert abs(stream.duration_ms - 1000 * info.frames / info.samplerate) <= 1000 / 30
+    labels = {
+        p["phoneme"].lstrip("ˈ")
+        for p in json.loads((out / "phonemes.json").read_text("utf-8"))["phonemes"]
+    }
+    assert "ʁ" in labels
+
+
+def test_speak_greta_dialect(tmp_path, capsys):
+    rc, _, err = run(capsys, "speak", "hello", "-o", tmp_path / "g", "--dialect", "greta")
+    assert rc == 0 and "warning: greta dialect: FAP 1 keeps only viseme_select1" in err
+    header, mask = (tmp_path / "g" / "speech.fap").read_text().splitlines()[:2]
+    assert header.startswith("2.1 speech 25 ") and len(mask.split()) == 69
+
+
+@pytest.mark.parametrize(
+    "argv, message",
+    [
+        (["speak", "", "-o", "{out}"], "the text is empty"),
+        (["speak", "   ", "-o", "{out}"], "the text is empty"),
+        (["speak", "-o", "{out}"], "the text is empty"),
+        (
+            ["speak", "hello", "--voice", "xx-nope", "-o", "{out}"],
+            r"unsupported voice 'xx-nope'; run `mpeg4face speak --list-voices`",
+        ),
+        (["speak", "hello", "--rate", "5", "-o", "{out}"], "rate 5 is out of range"),
+        (["speak", "hello", "--fps", "0", "-o", "{out}"], "--fps 0.0 must be in"),
+        (["speak", "hello"], "no output folder; add -o OUTDIR"),
+        (
+            ["speak", "hello", "--text-file", "{missing}", "-o", "{out}"],
+            "either as an argument or with --text-file",
+        ),
+        (
+            ["speak", "--text-file", "{missing}", "-o", "{out}"],
+            r"missing.txt: cannot read the text file",
+        ),
+        (["speak", "--text-file", "{empty}", "-o", "{out}"], r"empty.txt: the text file is empty"),
+    ],
+)
+def test_speak_bad_input_writes_nothing(tmp_path, capsys, argv, message):
+    (tmp_path / "empty.txt").write_text("\n")
+    subs = {
+        "out": tmp_path / "out",
+        "missing": tmp_path / "missing.txt",
+        "empty": tmp_path / "empty.txt",
+    }
+    rc, _, err = run(capsys, *[a.format(**subs) for a in argv])
+    assert rc == 2
+    assert err.startswith("error: ")
+    import re
+
+    assert re.search(message, err), err
+    assert not (tmp_path / "out").exists()
+
+
+def test_speak_bad_voice_keeps_an_existing_folder_untouched(tmp_path, capsys):
+    out = tmp_path / "out"
+    out.mkdir()
+    (out / "speech.wav").write_bytes(b"old")
+    rc, _, _ = run(capsys, "speak", "hello", "--voice", "zz", "-o", out)
+    assert rc == 2 and (out / "speech.wav").read_bytes() == b"old"
+    assert [p.name for p in out.iterdir()] == ["speech.wav"]
+
+
+def test_list_voices(capsys):
+    rc, stdout, _ = run(capsys, "speak", "--list-voices", "--json")
+    assert rc == 0
+    langs = {lang for v in json.loads(stdout)["voices"] for lang in v["languages"]}
+    assert {"en-us", "de", "fr"} <= langs
+    rc, stdout, _ = run(capsys, "speak", "--list-voices")
+    assert "en-us" in stdout and "use --voice LANGUAGE" in stdout
+
+
+@pytest.mark.parametrize(
+    "sub, fmt",
+    [
+        ("polly/polly_doc_example1_MaryLamb_Joanna_viseme_word_sentence.jsonl", "polly"),
+        ("rhubarb/rhubarb_README_hi.tsv", "rhubarb-tsv"),
+        ("rhubarb/rhubarb_README_hi.xml", "rhubarb-xml"),
+        ("rhubarb/rhubarb_README_hi.json", "rhubarb-json"),
+        ("textgrid/mfa_tests_mfa_michael.TextGrid", "textgrid"),
+        ("papagayo/lame.pgo", "papagayo"),
+        ("espeak/espeak_en-us_mary_ipa.events.json", "espeak-events"),
+    ],
+)
+def test_visemes_to_fap_on_real_files(shared_data, tmp_path, capsys, sub, fmt):
+    src = shared_data / "visemes" / sub
+    out = tmp_path / "o.fap"
+    rc, stdout, _ = run(capsys, "visemes-to-fap", src, "-o", out, "--json")
+    assert rc == 0
+    report = json.loads(stdout)
+    track = read_visemes(src)
+    stream = read_fap(out)
+    assert report["frames"] == stream.n_frames == round(track.end_ms * 25 / 1000)
+    # an explicit --format gives the same file
+    rc, _, _ = run(capsys, "visemes-to-fap", src, "--format", fmt, "-o", tmp_path / "p.fap")
+    assert rc == 0 and (tmp_path / "p.fap").read_bytes() == out.read_bytes()
+
+
+def test_visemes_to_fap_audio_sets_the_duration(shared_data, tmp_path, capsys):
+    src = shared_data / "visemes/papagayo/lame.pgo"
+    wav = shared_data / "visemes/papagayo/lame.wav"
+    rc, _, _ = run(
+        capsys, "visemes-to-fap", src, "--audio", wav, "--fps", "24", "-o", tmp_path / "l.fap"
+    )
+    assert rc == 0
+    info = soundfile.info(str(wav))
+    audio_ms = 1000 * info.frames / info.samplerate
+    stream = read_fap(tmp_path / "l.fap")
+    assert abs(stream.duration_ms - audio_ms) <= 1000 / 24
+
+
+def test_round_trip_speak_visemes_json(tmp_path, capsys):
+    out = tmp_path / "s"
+    assert run(capsys, "speak", "A map of the moon.", "-o", out)[0] == 0
+    rc, _, _ = run(
+        capsys,
+        "visemes-to-fap",
+        out / "visemes.json",
+        "--audio",
+        out / "speech.wav",
+        "-o",
+        tmp_path / "r.fap",
+    )
+    assert rc == 0
+    a, b = read_fap(out / "speech.fap"), read_fap(tmp_path / "r.fap")
+    assert np.array_equal(a.values, b.values) and np.array_equal(a.viseme, b.viseme)
+
+
+def test_list_formats(capsys):
+    rc, stdout, _ = run(capsys, "visemes-to-fap", "--list-formats", "--json")
+    assert rc == 0 and len(json.loads(stdout)["formats"]) == 11
+    rc, stdout, _ = run(capsys, "visemes-to-fap", "--list-formats")
+    assert "rhubarb-tsv" in stdout and "textgrid" in stdout
+
+
+def test_visemes_to_fap_bad_input(shared_data, tmp_path, capsys):
+    out = tmp_path / "x.fap"
+    # times going backwards, named by file and line
+    bad = tmp_path / "bad.tsv"
+    bad.write_text("0.00\tX\n0.30\tD\n0.10\tC\n0.47\tX\n")
+    rc, _, err = run(capsys, "visemes-to-fap", bad, "-o", out)
+    assert rc == 2 and f"error: {bad}:3: time goes backwards" in err
+    # a truncated TextGrid
+    text = (shared_data / "visemes/textgrid/mfa_tests_mfa_michael.TextGrid").read_text("utf-8")
+    cut = tmp_path / "cut.TextGrid"
+    cut.write_text("\n".join(text.splitlines()[:60]))
+    rc, _, err = run(capsys, "visemes-to-fap", cut, "-o", out)
+    assert rc == 2 and f"{cut}:60: the file ends while reading" in err
+    # a malformed Polly line
+    polly = tmp_path / "p.jsonl"
+    polly.write_text('{"time":6,"type":"viseme","value":"p"}\n{"time":73,"type":"vis\n')
+    rc, _, err = run(capsys, "visemes-to-fap", polly, "--format", "polly", "-o", out)
+    assert rc == 2 and f"{polly}:2: not a JSON speech mark" in err
+    # unknown format, undetectable file, missing file, bad audio
+    rc, _, err = run(capsys, "visemes-to-fap", polly, "--format", "nope", "-o", out)
+    assert (
+        rc == 2 and "unknown viseme format 'nope'; supported formats: azure, espeak-events" in err
+    )
+    junk = tmp_path / "junk.bin"
+    junk.write_text("hello\n")
+    rc, _, err = run(capsys, "visemes-to-fap", junk, "-o", out)
+    assert rc == 2 and "cannot tell the format of this file; supported formats:" in err
+    rc, _, err = run(capsys, "visemes-to-fap", tmp_path / "none.json", "-o", out)
+    assert rc == 2 and "no such file" in err
+    good = shared_data / "visemes/rhubarb/rhubarb_README_hi.tsv"
+    rc, _, err = run(capsys, "visemes-to-fap", good, "--audio", junk, "-o", out)
+    assert rc == 2 and f"{junk}: cannot read the audio file" in err
+    rc, _, err = run(capsys, "visemes-to-fap", good)
+    assert rc == 2 and "no output file; add -o OUT.fap" in err
+    assert not out.exists()
+    assert sorted(p.name for p in tmp_path.iterdir()) == [
+        "bad.tsv",
+        "cut.TextGrid",
+        "junk.bin",
+        "p.jsonl",
+    ]
