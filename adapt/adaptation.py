@@ -22,8 +22,10 @@ pivots.
 
 The support radius is a fraction of the largest distance between two vertices of the head
 (paper §5: 0.1 to 0.25). That distance is computed from the convex hull once per vertex array
-and cached. ``bench/bench_adapt.py`` measures the accuracy of every function and radius; the
-default :data:`DEFAULT_RADIUS` is the best radius of the default function there.
+and cached. ``bench/bench_adapt.py`` measures the accuracy of every function and radius: for
+every function the held-out error grows with the radius over the paper's range, and the default
+phi(2,1) at 0.10 (29 mm on the generic head) is within 0.06 % of the best pair (phi(3,3) at 0.10)
+while no radius folds a camera-facing triangle; hence :data:`DEFAULT_RADIUS` = 0.10.
 """
 
 from __future__ import annotations
@@ -48,7 +50,7 @@ from .texture import Texture, build_texture
 from .validate import validate_points
 
 #: Default support radius, as a fraction of the head's largest vertex distance.
-DEFAULT_RADIUS = 0.25
+DEFAULT_RADIUS = 0.10
 #: Default pose limits (beyond them the photo is rejected; the paper's +-10/+-5 deg warn).
 DEFAULT_MAX_YAW_DEG = 20.0
 DEFAULT_MAX_PITCH_DEG = 25.0
@@ -77,11 +79,26 @@ def head_diameter(head: HeadModel) -> float:
     return _geometry_cache(head.vertices)["diameter"]
 
 
-def _head_tree(head: HeadModel) -> cKDTree:
+def _deformable(head: HeadModel) -> np.ndarray:
+    """(k,) int64 indices of the vertices the RBF warps (all parts that are not rigid)."""
     entry = _geometry_cache(head.vertices)
-    if "tree" not in entry:
-        entry["tree"] = cKDTree(head.vertices)
-    return entry["tree"]
+    key = ("deformable", tuple((p.vertex_start, p.vertex_stop) for p in head.parts if p.rigid))
+    if key not in entry:
+        mask = np.ones(len(head.vertices), bool)
+        for p in head.parts:
+            if p.rigid:
+                mask[p.vertex_slice] = False
+        entry[key] = np.flatnonzero(mask)
+    return entry[key]
+
+
+def _deformable_tree(head: HeadModel, idx: np.ndarray) -> cKDTree:
+    """A k-d tree of ``head.vertices[idx]``, cached with the vertex array."""
+    entry = _geometry_cache(head.vertices)
+    key = ("tree", len(idx), int(idx[0]) if len(idx) else -1, int(idx[-1]) if len(idx) else -1)
+    if key not in entry:
+        entry[key] = cKDTree(head.vertices[idx])
+    return entry[key]
 
 
 @dataclass(frozen=True, eq=False)
@@ -243,7 +260,10 @@ def adapt_head(
         points = estimate_missing(points, needed=needed, head_positions=head_fp)
     estimated = frozenset(fp for fp in needed if fp in points.estimated)
     h, w = photo.shape[:2]
-    validate_points(points, image_size=(w, h), required=(*ears, NOSE_TIP, *OUTER_EYE_CORNERS))
+    # only the points the adaptation uses are checked (validate_points compares all pairs)
+    used = FeaturePoints({fp: points[fp] for fp in needed}, estimated=points.estimated & set(needed),
+                         source=points.source, image_size=(w, h))
+    validate_points(used, image_size=(w, h), required=(*ears, NOSE_TIP, *OUTER_EYE_CORNERS))
     timings["estimate"] = _lap(t0)
 
     est_pose = None
@@ -337,24 +357,24 @@ def _lap(t: float) -> float:
     return (time.perf_counter() - t) * 1000.0
 
 
-def _apply_warp(head: HeadModel, warp: RBFWarp) -> np.ndarray:
-    """New (n, 3) vertices: deformable parts warped in x, y; rigid parts translated."""
+def _apply_warp(head: HeadModel, warp: RBFWarp, *, method: str = "auto") -> np.ndarray:
+    """New (n, 3) vertices: deformable parts warped in x, y; rigid parts translated.
+
+    ``method``: ``"auto"`` uses the cached k-d tree from :data:`TREE_MIN_VERTICES` vertices on,
+    else the dense evaluation; ``"dense"`` / ``"tree"`` force one (they agree to rounding).
+    """
     verts = head.vertices
     out = np.array(verts, dtype=np.float64, copy=True)
+    idx = _deformable(head)
+    if method == "auto":
+        method = "tree" if len(verts) >= TREE_MIN_VERTICES else "dense"
+    pts = verts[idx]
+    if method == "tree":
+        disp = warp.warp(pts, method="tree", tree=_deformable_tree(head, idx))
+    else:
+        disp = warp.warp(pts, method="dense")
+    out[idx, :2] += disp
     rigid = [p for p in head.parts if p.rigid]
-    deform = np.ones(len(verts), bool)
-    for p in rigid:
-        deform[p.vertex_slice] = False
-    if deform.all():
-        sel = slice(None)
-    else:
-        sel = np.flatnonzero(deform)
-    pts = verts[sel]
-    if len(verts) >= TREE_MIN_VERTICES and deform.all():
-        disp = warp.warp(pts, method="tree", tree=_head_tree(head))
-    else:
-        disp = warp.warp(pts)
-    out[sel, :2] += disp
     if rigid:
         anchors = np.array([_anchor(head, p) for p in rigid])
         shift = warp.warp(anchors, method="dense")

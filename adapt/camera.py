@@ -28,10 +28,12 @@ Calibration (:func:`calibrate_camera`), in the paper's order:
 3. the scale ``s`` is the ratio of the marked to the projected outer-eye-corner distance
    (3.7, 3.12), applied about the nose tip (the nose tip stays where it was marked).
 
-Why D = 1000 mm: ``bench/bench_adapt.py`` adapts the annotated photos with D from 300 mm to
-orthographic; the held-out landmark error changes by less than 0.1 % of the eye distance between
-600 mm and orthographic and grows below 450 mm. One metre is the usual portrait distance and
-keeps the perspective mild, so the paper's hypothesis holds best there.
+Why D = 600 mm (measured, ``bench/bench_adapt.py``): with the default RBF the held-out landmark
+error on the five frontal annotated photos is lowest at 600 mm among 150, 300, 450, 600, 1000,
+2000 mm and orthographic (5.40 % of the eye distance; 450 and 1000 mm are within 0.05 %, 300 mm
+is 0.5 % worse and 150 mm breaks down, orthographic is 0.3 % worse). 600 mm is also a usual
+distance for a head-and-shoulders photo, so the paper's "same distance" hypothesis is plausible
+there.
 """
 
 from __future__ import annotations
@@ -43,7 +45,7 @@ import numpy as np
 from mpeg4face.fap.errors import InputError
 
 #: Camera to model origin (the mid-point between the ears), mm; the same for every photo.
-CAMERA_DISTANCE_MM = 1000.0
+CAMERA_DISTANCE_MM = 600.0
 
 
 @dataclass(frozen=True)

@@ -100,13 +100,49 @@ def vertex_normals(vertices: np.ndarray, faces: np.ndarray) -> np.ndarray:
     """(n, 3) unit area-weighted vertex normals (zero for vertices in no face)."""
     v = np.asarray(vertices, dtype=np.float64)
     f = np.asarray(faces, dtype=np.intp)
-    fn = np.cross(v[f[:, 1]] - v[f[:, 0]], v[f[:, 2]] - v[f[:, 0]])
+    e1 = v[f[:, 1]] - v[f[:, 0]]
+    e2 = v[f[:, 2]] - v[f[:, 0]]
+    fn = np.empty_like(e1)
+    fn[:, 0] = e1[:, 1] * e2[:, 2] - e1[:, 2] * e2[:, 1]
+    fn[:, 1] = e1[:, 2] * e2[:, 0] - e1[:, 0] * e2[:, 2]
+    fn[:, 2] = e1[:, 0] * e2[:, 1] - e1[:, 1] * e2[:, 0]
     n = np.zeros_like(v)
-    idx = f.ravel()
-    for c in range(3):
-        n[:, c] = np.bincount(idx, weights=np.repeat(fn[:, c], 3), minlength=len(v))
-    length = np.linalg.norm(n, axis=1, keepdims=True)
+    for k in range(3):
+        for c in range(3):
+            n[:, c] += np.bincount(f[:, k], weights=fn[:, c], minlength=len(v))
+    length = np.sqrt(np.einsum("ij,ij->i", n, n))[:, None]
     return np.divide(n, length, out=np.zeros_like(n), where=length > 0)
+
+
+#: Below this mean projected triangle area (px^2) the region mask splats vertices, not triangles.
+SPLAT_AREA_PX2 = 4.0
+
+
+def _region_mask(tri_px: np.ndarray, shape: tuple[int, int]) -> np.ndarray:
+    """(h, w) uint8 mask (255 inside) of the union of (k, 3, 2) pixel triangles.
+
+    Triangles are rasterised one by one (``cv2.fillPoly``); for dense meshes whose triangles are
+    smaller than a few pixels that per-polygon cost dominates, so their corners and centroids
+    are splatted into the grid instead and the mask is closed morphologically (3 x 3).
+    """
+    import cv2
+
+    h, w = shape
+    a, b, c = tri_px[:, 0], tri_px[:, 1], tri_px[:, 2]
+    area = 0.5 * np.abs((b[:, 0] - a[:, 0]) * (c[:, 1] - a[:, 1])
+                        - (b[:, 1] - a[:, 1]) * (c[:, 0] - a[:, 0]))
+    mask = np.zeros((h, w), np.uint8)
+    if len(tri_px) > 2000 and float(area.mean()) < SPLAT_AREA_PX2:
+        pts = np.concatenate([tri_px.reshape(-1, 2), tri_px.mean(axis=1)])
+        ij = np.round(pts).astype(np.intp)
+        ok = (ij[:, 0] >= 0) & (ij[:, 0] < w) & (ij[:, 1] >= 0) & (ij[:, 1] < h)
+        mask[ij[ok, 1], ij[ok, 0]] = 255
+        kernel = np.ones((3, 3), np.uint8)
+        return cv2.morphologyEx(cv2.dilate(mask, kernel), cv2.MORPH_ERODE, kernel)
+    shift = 2
+    pts = np.round(tri_px * (1 << shift)).astype(np.int32)
+    cv2.fillPoly(mask, pts.reshape(-1, 3, 2), 255, lineType=cv2.LINE_8, shift=shift)
+    return mask
 
 
 def _smoothstep(x: np.ndarray, lo: float, hi: float) -> np.ndarray:
@@ -279,11 +315,7 @@ def build_texture(
         x1 = int(min(np.ceil(tri_px[..., 0].max()) + pad + 1, margin + w))
         y1 = int(min(np.ceil(tri_px[..., 1].max()) + pad + 1, margin + h))
         if x1 > x0 and y1 > y0:
-            shift = 2
-            mask = np.zeros((y1 - y0, x1 - x0), np.uint8)
-            pts = np.round((tri_px - [x0, y0]) * (1 << shift)).astype(np.int32)
-            cv2.fillPoly(mask, list(pts.reshape(-1, 3, 1, 2)), 255, lineType=cv2.LINE_8,
-                         shift=shift)
+            mask = _region_mask(tri_px - [x0, y0], (y1 - y0, x1 - x0))
             # blur, then keep the inner half: the staircase of triangle edges becomes a smooth
             # curve and the photo fades out just inside it (nothing outside the region leaks in)
             blur = cv2.GaussianBlur(mask.astype(np.float32) * np.float32(1.0 / 255.0), (0, 0),

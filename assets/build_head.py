@@ -33,8 +33,6 @@ from dataclasses import dataclass, field
 from pathlib import Path
 
 import numpy as np
-from scipy.spatial import ConvexHull
-
 from mpeg4face.assets.head import (
     HeadModel,
     HeadPart,
@@ -42,6 +40,7 @@ from mpeg4face.assets.head import (
     quantize_positions,
     write_head,
 )
+from scipy.spatial import ConvexHull
 
 #: The centre from which the skin is star-shaped (mm).
 CENTER = np.array([0.0, 10.0, -5.0])
@@ -61,14 +60,14 @@ NECK_RING_COUNT = 20
 
 #: Mouth: stomion height, slit gap (upper row to lower row), half-width (cheilion x).
 STOMION_Y = -57.0
-SLIT_GAP = 0.5
+SLIT_GAP = 0.2
 MOUTH_HALF_WIDTH = 25.5
 LIP_COLUMNS = 5  # interior columns on each side of the midline
 
 SKIN_COLOR = (0.87, 0.70, 0.60, 1.0)
 EYE_COLOR = (0.95, 0.95, 0.93, 1.0)
 TEETH_COLOR = (0.94, 0.92, 0.84, 1.0)
-CAVITY_COLOR = (0.23, 0.07, 0.07, 1.0)
+CAVITY_COLOR = (0.14, 0.035, 0.035, 1.0)
 IRIS_RGB = (92, 62, 40)
 PUPIL_RGB = (12, 10, 10)
 SCLERA_RGB = (242, 242, 236)
@@ -234,7 +233,7 @@ ANCHORS: tuple[tuple[str, tuple[float, float, float]], ...] = (
     ("4.1", (16.0, 26.0, 85.0)),
     ("4.3", (32.0, 30.5, 82.5)),
     ("4.5", (49.0, 24.0, 73.0)),
-    ("temple_l", (64.0, 30.0, 42.0)),
+    ("temple_l", (66.0, 30.0, 42.0)),
     ("temple_high_l", (66.0, 58.0, 28.0)),
     # nose, left
     ("9.7", (7.0, 10.0, 84.5)),
@@ -249,13 +248,13 @@ ANCHORS: tuple[tuple[str, tuple[float, float, float]], ...] = (
     # cheeks
     ("infraorbital_l", (31.0, -6.0, 75.0)),
     ("5.3", (48.0, -4.0, 65.0)),
-    ("5.1", (40.0, -28.0, 67.0)),
+    ("5.1", (41.0, -28.0, 69.0)),
     ("cheek_nose_l", (24.0, -17.0, 78.5)),
     ("nasolabial_l", (28.0, -42.0, 72.5)),
-    ("cheek_lat_l", (58.0, -22.0, 48.0)),
+    ("cheek_lat_l", (60.0, -22.0, 50.0)),
     ("zygion_l", (69.0, 5.0, 25.0)),  # T
     ("orbit_lat_l", (53.0, 14.0, 56.0)),
-    ("cheek_low_l", (42.0, -55.0, 55.0)),
+    ("cheek_low_l", (44.0, -55.0, 57.0)),
     # chin and jaw
     ("2.11", (17.0, -90.0, 73.0)),
     ("chin_low_l", (18.0, -101.0, 55.0)),
@@ -265,7 +264,7 @@ ANCHORS: tuple[tuple[str, tuple[float, float, float]], ...] = (
     ("ramus_l", (58.0, -30.0, 16.0)),
     ("under_jaw_l", (28.0, -104.0, 30.0)),
     ("under_jaw_back_l", (40.0, -98.0, 8.0)),
-    ("throat_l", (24.0, -116.0, 20.0)),
+    ("throat_l", (22.0, -115.0, 29.0)),
     # side of the head around the ear
     ("preauricular_high_l", (71.0, 22.0, 8.0)),
     ("preauricular_low_l", (69.5, -24.0, 4.0)),
@@ -293,7 +292,12 @@ ANCHORS: tuple[tuple[str, tuple[float, float, float]], ...] = (
 def _eye_rows() -> dict[str, np.ndarray]:
     """Left eye: corner, lid rows (interior, lateral to medial), band ring, all (k, 3)."""
     c = EYE_CENTER_L
-    ex = np.array([44.5, 10.0, 65.0])  # T exocanthion (3.7)
+    # exocanthion (3.7): the facts table says (44.5, 10, 65); the opening's corner sits 2.6 mm
+    # from it, on the lid shell just inside the eyeball's silhouette (seen from the front), so
+    # that the opening shows the eyeball and never the inside of the head
+    ex = c + LID_SHELL * np.array([np.sin(np.radians(58.0)) * np.cos(np.radians(-4.1)),
+                                   np.sin(np.radians(-4.1)),
+                                   np.cos(np.radians(58.0)) * np.cos(np.radians(-4.1))])
     en = np.array([16.0, 9.0, 71.0])  # T endocanthion (3.11)
 
     def angles(p):
@@ -302,23 +306,25 @@ def _eye_rows() -> dict[str, np.ndarray]:
                                                                              np.linalg.norm(rel)))
 
     a_ex, b_ex = angles(ex)
-    a_en, b_en = angles(en)
-    d_en = float(np.linalg.norm(en - c))
+    # the medial end of the opening sits on the lid shell where the eyeball still covers it;
+    # the endocanthion (3.11) is a skin vertex 4-5 mm further medial (the caruncle)
+    a_med, b_med = -48.0, -5.0
     alphas = np.concatenate([a_ex * (1 - np.arange(1, 4) / 4.0), [0.0],
-                             a_en * np.arange(1, 4) / 4.0])
+                             a_med * np.arange(1, 4) / 4.0])
 
     def dist(a):
-        return LID_SHELL + (d_en - LID_SHELL) * _smoothstep(-18.0, a_en, a)
+        return LID_SHELL + 0.3 * _smoothstep(-18.0, a_med, a)
 
     def point(a, b, d):
         a, b = np.radians(a), np.radians(b)
         return c + d * np.array([np.sin(a) * np.cos(b), np.sin(b), np.cos(a) * np.cos(b)])
 
+    med = point(a_med, b_med, dist(a_med))
     up, lo, bup, blo = [], [], [], []
     for a in alphas:
-        t = a / a_ex if a >= 0 else a / a_en
+        t = a / a_ex if a >= 0 else a / a_med
         prof = np.cos(0.5 * np.pi * t)
-        base = b_ex + (b_en - b_ex) * (a_ex - a) / (a_ex - a_en)
+        base = b_ex + (b_med - b_ex) * (a_ex - a) / (a_ex - a_med)
         bu = base * (1 - prof**0.6) + 21.0 * prof**0.6
         bl = base * (1 - prof**0.8) - 21.0 * prof**0.8
         d = dist(a)
@@ -327,7 +333,6 @@ def _eye_rows() -> dict[str, np.ndarray]:
         bup.append(point(a, bu + 11.0, d + 2.2))
         blo.append(point(a, bl - 10.0, d + 2.0))
     lateral = point(a_ex + 13.0, b_ex, LID_SHELL + 1.8)
-    medial = en + np.array([-3.6, 0.2, 0.8])
     return {
         "ex": ex,
         "en": en,
@@ -336,7 +341,7 @@ def _eye_rows() -> dict[str, np.ndarray]:
         "band_upper": np.array(bup),
         "band_lower": np.array(blo),
         "band_lateral": lateral,
-        "band_medial": medial,
+        "med": med,
     }
 
 
@@ -580,7 +585,7 @@ def build_skin() -> dict:
         pts.add_pair(f"lid_band_up_{j + 1}_l", eye["band_upper"][j])
         pts.add_pair(f"lid_band_lo_{j + 1}_l", eye["band_lower"][j])
     pts.add_pair("lid_band_lat_l", eye["band_lateral"])
-    pts.add_pair("lid_band_med_l", eye["band_medial"])
+    pts.add_pair("lid_med_l", eye["med"])
     # mouth
     lips = _lip_rows()
     pts.add_pair("8.3", lips["corner"])
@@ -628,8 +633,8 @@ def build_skin() -> dict:
         pts.names[root_idx_r[k]] = LEFT_RIGHT[fp]
 
     # openings (direction space polygons), left side; right is the mirror
-    eye_ring_l = np.concatenate([[eye["ex"]], eye["upper"], [eye["en"]], eye["lower"][::-1]])
-    eye_band_l = np.concatenate([[eye["band_lateral"]], eye["band_upper"], [eye["band_medial"]],
+    eye_ring_l = np.concatenate([[eye["ex"]], eye["upper"], [eye["med"]], eye["lower"][::-1]])
+    eye_band_l = np.concatenate([[eye["band_lateral"]], eye["band_upper"], [eye["en"]],
                                  eye["band_lower"][::-1]])
     full = lambda half: np.concatenate([_mirror(half[:0:-1]), half])  # noqa: E731
     slit_up = full(lips["upper"])
@@ -804,7 +809,7 @@ def build_skin() -> dict:
         "eye": {side: {k: idx_of(v if side == "l" else _mirror(v)) for k, v in
                        (("upper", eye["upper"]), ("lower", eye["lower"]),
                         ("band_upper", eye["band_upper"]), ("band_lower", eye["band_lower"]),
-                        ("corners", np.array([eye["ex"], eye["en"]])))}
+                        ("corners", np.array([eye["ex"], eye["med"]])))}
                 for side in ("l", "r")},
         "radius": radius,
     }
@@ -893,8 +898,8 @@ def _orient_outward(verts: np.ndarray, faces: np.ndarray) -> np.ndarray:
 
 def _cavity() -> tuple[np.ndarray, np.ndarray]:
     """A dark bowl behind the lips, open to the front, normals facing its inside."""
-    centre = np.array([0.0, -58.0, 46.0])
-    axes = np.array([29.0, 19.0, 28.0])
+    centre = np.array([0.0, -62.0, 46.0])
+    axes = np.array([29.0, 24.0, 28.0])
     polar = np.radians([48.0, 70.0, 95.0, 120.0, 145.0, 165.0])
     seg = 16
     verts = []
@@ -1000,9 +1005,11 @@ def build_generic_head() -> HeadModel:
         colors.append(np.concatenate([ec, np.full((len(ec), 1), 255)], axis=1))
         rigid.append(True)
         part_colors.append(EYE_COLOR)
-    tu = _arc_slab(z_axis=54.0, r_in=21.6, r_out=24.4, y_lo=STOMION_Y + 0.4, y_hi=-47.0,
+    # upper incisors reach 2 mm below the lip line (hidden by the lower lip when closed), the
+    # lower ones stand behind them and meet them (neutral face: teeth touching)
+    tu = _arc_slab(z_axis=54.0, r_in=21.6, r_out=24.4, y_lo=STOMION_Y - 2.0, y_hi=-47.0,
                    half_angle_deg=55.0)
-    tl = _arc_slab(z_axis=54.0, r_in=19.4, r_out=22.2, y_lo=-65.0, y_hi=STOMION_Y - 0.1,
+    tl = _arc_slab(z_axis=54.0, r_in=19.0, r_out=21.4, y_lo=-67.0, y_hi=STOMION_Y - 2.2,
                    half_angle_deg=52.0)
     cav = _cavity()
     for (v, f), col, rg in ((tu, TEETH_COLOR, True), (tl, TEETH_COLOR, True),
@@ -1041,6 +1048,10 @@ def build_generic_head() -> HeadModel:
     y_range = (float(vertices[: len(sv), 1].min()), float(vertices[: len(sv), 1].max()))
     uv = _cylindrical_uv(vertices, y_range)
     regions = _regions(vertices, skin)
+    # the part of the mouth cavity below the lip line, for the FAT to move with the jaw
+    cav_part = parts[5]
+    cav_idx = np.arange(cav_part.vertex_start, cav_part.vertex_stop)
+    regions["mouth_cavity_jaw"] = [int(i) for i in cav_idx[vertices[cav_idx, 1] < STOMION_Y]]
     pivots = {
         "7.1": np.array([0.0, -35.0, -20.0]),
         "eye_l": eye_l_c,

@@ -29,7 +29,6 @@ from dataclasses import dataclass, field
 from pathlib import Path
 
 import numpy as np
-
 from mpeg4face.fap.atomic import atomic_path
 from mpeg4face.fap.errors import InputError
 from mpeg4face.fap.fapu import FAPU, compute_fapu
@@ -351,8 +350,12 @@ def read_feature_points_json(path: str | Path) -> dict:
     except FileNotFoundError:
         raise InputError(f"feature point file not found: {path}", path=path) from None
     except json.JSONDecodeError as e:
-        raise InputError(f"{path}: not valid JSON ({e.msg}); regenerate it with "
-                         "`python -m mpeg4face.assets.build_head`", path=path, line=e.lineno) from None
+        raise InputError(
+            f"{path}: not valid JSON ({e.msg}); regenerate it with "
+            "`python -m mpeg4face.assets.build_head`",
+            path=path,
+            line=e.lineno,
+        ) from None
     if not isinstance(d, dict) or d.get("format") != FEATURE_POINTS_FORMAT:
         raise InputError(f"{path}: not a feature point file (expected \"format\": "
                          f"\"{FEATURE_POINTS_FORMAT}\")", path=path)
@@ -433,8 +436,10 @@ def _png_bytes(image: np.ndarray) -> bytes:
     return buf.tobytes()
 
 
-def write_head_obj(head: HeadModel, path: str | Path) -> Path:
-    """Write ``head`` as ``path`` (OBJ) + ``<stem>.mtl`` (+ ``<stem>_texture.png`` if textured).
+def write_head_obj(head: HeadModel, path: str | Path, *, texture_name: str = "texture.png"
+                   ) -> Path:
+    """Write ``head`` as ``path`` (OBJ) + ``<stem>.mtl`` (+ ``texture_name`` beside them, a PNG,
+    when the head has a texture; the MTL's skin material names it with ``map_Kd``).
 
     Each file is written atomically. Returns the OBJ path.
     """
@@ -442,7 +447,7 @@ def write_head_obj(head: HeadModel, path: str | Path) -> Path:
     mtl = path.with_suffix(".mtl")
     tex_name = None
     if head.texture is not None:
-        tex_name = f"{path.stem}_texture.png"
+        tex_name = texture_name
         with atomic_path(path.with_name(tex_name)) as tmp:
             tmp.write_bytes(_png_bytes(head.texture))
     with atomic_path(mtl) as tmp:
@@ -737,7 +742,7 @@ def write_feature_points_json(head: HeadModel, path: str | Path) -> Path:
 
 def write_head(head: HeadModel, directory: str | Path) -> dict[str, Path]:
     """Write ``head.obj``, ``head.mtl``, ``head.glb`` and ``feature_points.json`` (and
-    ``head_texture.png`` when textured) into ``directory``. Returns name -> path."""
+    ``texture.png`` when textured) into ``directory``. Returns name -> path."""
     d = Path(directory)
     d.mkdir(parents=True, exist_ok=True)
     out = {
@@ -747,7 +752,7 @@ def write_head(head: HeadModel, directory: str | Path) -> dict[str, Path]:
     }
     out["mtl"] = d / "head.mtl"
     if head.texture is not None:
-        out["texture"] = d / "head_texture.png"
+        out["texture"] = d / "texture.png"
     return out
 
 

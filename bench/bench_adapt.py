@@ -43,7 +43,7 @@ from mpeg4face.adapt.rbf import DEFAULT_RBF, RBF_FUNCTIONS  # noqa: E402
 from mpeg4face.assets.head import HeadModel, HeadPart  # noqa: E402
 
 RADII = (0.10, 0.15, 0.20, 0.25)
-DISTANCES_MM = (300.0, 450.0, 600.0, 1000.0, 2000.0, 1e6)
+DISTANCES_MM = (150.0, 300.0, 450.0, 600.0, 1000.0, 2000.0, 1e6)
 #: eos-comparable protocol (1-based iBUG numbers); 1 and 17 calibrate the ears.
 EOS_CONTROLS_IBUG = (1, 17, 9, 31, 32, 36, 37, 40, 43, 46, 49, 55, 52, 58, 18, 27, 22, 23)
 EOS_HELD_OUT_IBUG = (20, 25, 34, 62, 63, 64, 66, 67, 68)
@@ -80,6 +80,22 @@ def nme(adaptation, points, held_out) -> float:
     return 100.0 * float(np.mean(d)) / eye
 
 
+def fold_count(generic: HeadModel, adapted: HeadModel) -> int:
+    """Skin triangles facing the camera (+z) in the generic head whose x, y orientation flips."""
+    skin = [p for p in generic.parts if not p.rigid]
+    f = np.concatenate([generic.faces[p.face_slice] for p in skin])
+
+    def signed(v: np.ndarray) -> np.ndarray:
+        a, b, c = v[f[:, 0], :2], v[f[:, 1], :2], v[f[:, 2], :2]
+        return (b[:, 0] - a[:, 0]) * (c[:, 1] - a[:, 1]) - (b[:, 1] - a[:, 1]) * (c[:, 0] - a[:, 0])
+
+    v = generic.vertices
+    n = np.cross(v[f[:, 1]] - v[f[:, 0]], v[f[:, 2]] - v[f[:, 0]])
+    facing = n[:, 2] > 0.5 * np.linalg.norm(n, axis=1)  # within 60 deg of the camera axis
+    before, after = signed(v), signed(adapted.vertices)
+    return int((facing & (before > 0) & (after <= 0)).sum())
+
+
 def held_out_fps(head: HeadModel, points, controls) -> list[str]:
     marked = [fp for fp in points.ids() if fp not in points.estimated]
     return [fp for fp in marked if fp in head.feature_points and fp not in set(controls)]
@@ -114,11 +130,17 @@ def accuracy(head: HeadModel, photos: list[dict], *, quick: bool) -> dict:
     names = [p["name"] for p in photos]
     results: dict = {}
 
+    folds: dict = {}
+
     def scores(**options) -> list[float]:
         out = []
+        nfold = 0
         for item in photos:
             a = run(head, item, controls=controls, **options)
             out.append(nme(a, item["points"], held_out_fps(head, item["points"], controls)))
+            if item["group"] == "frontal":
+                nfold += fold_count(head, a.head)
+        folds[tuple(sorted(options.items()))] = nfold
         return out
 
     def mean_frontal(values: list[float]) -> float:
@@ -148,9 +170,13 @@ def accuracy(head: HeadModel, photos: list[dict], *, quick: bool) -> dict:
             s = scores(rbf=name, radius=r)
             grid[(name, r)] = s
             row.append(mean_frontal(s))
+        for r in RADII:
+            row.append(folds[(("radius", r), ("rbf", name))])
         rows.append(row)
-    table("(b) every function x radius: mean NME % on the frontal photos",
-          ["function", *[f"r={r:g}" for r in RADII]], rows)
+    table("(b) every function x radius: mean NME % on the frontal photos; folds = skin "
+          "triangles within 60 deg of facing the camera whose projection flips (sum over the "
+          "frontal photos)",
+          ["function", *[f"r={r:g}" for r in RADII], *[f"folds {r:g}" for r in RADII]], rows)
     best = min(grid, key=lambda k: mean_frontal(grid[k]))
     print(f"\nbest: {best[0]} r={best[1]:g} -> {mean_frontal(grid[best]):.2f} %; "
           f"default {DEFAULT_RBF} r={DEFAULT_RADIUS:g} -> {mean_frontal(default):.2f} %")

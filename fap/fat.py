@@ -490,6 +490,7 @@ class HeadDeformer:
             members[t.group].append(t)
         self._members = [members[g] for g in order]
         self._bound: dict[str, _Group] = {}
+        self._unidirectional = np.array([bool(f.fapu) and not f.bidirectional for f in FAPS])
 
     def _group(self, entries: list[TransformEntry]) -> _Group:
         first = entries[0]
@@ -526,6 +527,7 @@ class HeadDeformer:
         vals = np.atleast_2d(vals)
         if vals.ndim != 2 or vals.shape[1] != N_FAPS:
             raise ValueError(f"values must be (68,) or (f, 68), got {np.shape(values)}")
+        vals = np.where(self._unidirectional & (vals < 0), 0.0, vals)
         out = self.translate(vals)
         for entries in self._members:
             cols = [t.fap - 1 for t in entries]
@@ -537,6 +539,7 @@ class HeadDeformer:
     def translate(self, vals: np.ndarray) -> np.ndarray:
         """(f, n, 3) neutral + summed mesh displacements for (f, 68) values (no rotations)."""
         comp = self._comp
+        vals = np.where(self._unidirectional & (vals < 0), 0.0, vals)
         f = vals.shape[0]
         n = self.table.n_vertices
         if comp.column_fap.size == 0:
@@ -591,7 +594,8 @@ def deform(
     table : the FAT.
     values : (68,) or (f, 68) FAP values in FAPU (AU for rotations); column k is FAP k + 1.
         Columns 0 and 1 (FAP 1, 2) are ignored: expand them with :func:`stream_values` first.
-        Values of FAPs the table does not define are ignored.
+        Values of FAPs the table does not define are ignored. The unidirectional FAPs (3, 14,
+        41, 42, 47) are defined for values >= 0 only: negative values count as 0.
     pivots : pivot name -> (3,) position (mm), e.g. ``"7.1"``, ``"eye_l"``; needed by the
         table's rotations (only those whose FAP value is non-zero in some frame).
 
@@ -673,6 +677,38 @@ def stream_values(
         e[:, :2] = 0.0
         out += np.where(m[:, 1:2], e, 0.0)
     return out
+
+
+def targets_array(targets: Mapping[int, Mapping[int, float]], rows: int) -> np.ndarray:
+    """(rows, 68) float64 from ``{row: {fap number: value}}`` (e.g. viseme or expression targets)."""
+    out = np.zeros((rows, N_FAPS), dtype=np.float64)
+    for row, faps in targets.items():
+        for number, value in faps.items():
+            out[int(row), int(number) - 1] = float(value)
+    return out
+
+
+def default_high_level_targets() -> tuple[np.ndarray, np.ndarray]:
+    """((15, 68) viseme targets, (7, 68) expression targets) committed in ``fap/data``."""
+    from .expressions import expression_targets
+    from .phonemes import viseme_targets
+
+    return targets_array(viseme_targets(), 15), expression_targets()
+
+
+def low_level_values(stream) -> np.ndarray:
+    """(f, 68) float64 low-level values of a :class:`~mpeg4face.fap.stream.FAPStream`, with
+    FAP 1 and FAP 2 expanded through the committed viseme and expression targets (see
+    :func:`stream_values`). Feed the result to :class:`HeadDeformer`."""
+    visemes, expressions = default_high_level_targets()
+    return stream_values(
+        stream.values,
+        stream.mask,
+        viseme=stream.viseme,
+        expression=stream.expression,
+        viseme_targets=visemes,
+        expression_targets=expressions,
+    )
 
 
 # --------------------------------------------------------------------------------------------

@@ -236,7 +236,7 @@ def select_backend(backend: str | None = None) -> str:
 def _import_pyrender(backend: str | None) -> tuple[Any, str]:
     """Select the backend, then import pyrender (bound to it). Returns (module, backend)."""
     chosen = select_backend(backend)
-    import pyrender  # noqa: PLC0415 - must follow select_backend
+    import pyrender  # after select_backend, never before
 
     return pyrender, chosen
 
@@ -386,7 +386,7 @@ class VertexNormals:
     """
 
     def __init__(self, faces: np.ndarray, n_vertices: int, *, weld: np.ndarray | None = None):
-        import scipy.sparse  # noqa: PLC0415
+        import scipy.sparse
 
         faces = np.asarray(faces, dtype=np.int64).reshape(-1, 3)
         self.faces = faces
@@ -434,9 +434,15 @@ def compute_vertex_normals(vertices: np.ndarray, faces: np.ndarray) -> np.ndarra
 _live_egl_renderers = 0
 
 
+_renderer_class: type | None = None
+
+
 def _make_renderer_class(pyrender: Any) -> type:
     """A pyrender Renderer that can drop MSAA and reads colour (and depth only when asked)."""
-    from OpenGL import GL  # noqa: PLC0415
+    global _renderer_class
+    if _renderer_class is not None:
+        return _renderer_class
+    from OpenGL import GL
 
     class _Renderer(pyrender.Renderer):
         def __init__(self, width: int, height: int, *, msaa: bool) -> None:
@@ -468,10 +474,11 @@ def _make_renderer_class(pyrender: Any) -> type:
             GL.glBindFramebuffer(GL.GL_READ_FRAMEBUFFER, self._main_fb)
             return _read_pixels(GL, w, h, scene, self)
 
+    _renderer_class = _Renderer
     return _Renderer
 
 
-def _read_pixels(GL: Any, w: int, h: int, scene: Any, renderer: Any) -> np.ndarray:  # noqa: N803
+def _read_pixels(GL: Any, w: int, h: int, scene: Any, renderer: Any) -> np.ndarray:
     """Read the bound read framebuffer: colour (h, w, 3) uint8; depth into renderer.last_depth."""
     GL.glPixelStorei(GL.GL_PACK_ALIGNMENT, 1)
     color = np.frombuffer(GL.glReadPixels(0, 0, w, h, GL.GL_RGB, GL.GL_UNSIGNED_BYTE),
@@ -525,12 +532,12 @@ class OffscreenRenderer:
         pyrender = self._pyrender
         try:
             if self.backend == "egl":
-                from pyrender.platforms import egl  # noqa: PLC0415
+                from pyrender.platforms import egl
 
                 device = egl.get_device_by_index(int(os.environ.get("EGL_DEVICE_ID", "0")))
                 self._platform = egl.EGLPlatform(self.width, self.height, device=device)
             else:
-                from pyrender.platforms.osmesa import OSMesaPlatform  # noqa: PLC0415
+                from pyrender.platforms.osmesa import OSMesaPlatform
 
                 self._platform = OSMesaPlatform(self.width, self.height)
             self._platform.init_context()
@@ -542,7 +549,7 @@ class OffscreenRenderer:
             _live_egl_renderers += 1
         self._platform.make_current()
         self._renderer = _make_renderer_class(pyrender)(self.width, self.height, msaa=self.msaa)
-        from OpenGL import GL  # noqa: PLC0415
+        from OpenGL import GL
 
         self.gl_renderer = GL.glGetString(GL.GL_RENDERER).decode("ascii", "replace")
         self.gl_version = GL.glGetString(GL.GL_VERSION).decode("ascii", "replace")
@@ -566,7 +573,7 @@ class OffscreenRenderer:
         if self.backend == "egl":
             # pyrender's EGL delete_context also calls eglTerminate, which would kill every
             # other live context on the (shared, per-device) display: terminate with the last.
-            from OpenGL import EGL  # noqa: PLC0415
+            from OpenGL import EGL
 
             _live_egl_renderers -= 1
             if self._platform._egl_context is not None:
@@ -682,7 +689,7 @@ class OffscreenRenderer:
         if self._platform.supports_framebuffers():
             color = renderer.render(scene, f | flags.OFFSCREEN)
         else:
-            from OpenGL import GL  # noqa: PLC0415
+            from OpenGL import GL
 
             renderer.render(scene, f)
             GL.glBindFramebuffer(GL.GL_READ_FRAMEBUFFER, 0)
@@ -694,7 +701,7 @@ class OffscreenRenderer:
 
 
 def _as_pyrender_meshes(pyrender: Any, meshes: Any) -> list[Any]:
-    import trimesh  # noqa: PLC0415
+    import trimesh
 
     items = [meshes] if not isinstance(meshes, (list, tuple)) else list(meshes)
     out = []
@@ -987,7 +994,7 @@ class HeadRenderer:
         if method == "rebuild":
             self._build_primitives(v)
             return
-        from OpenGL import GL  # noqa: PLC0415
+        from OpenGL import GL
 
         current = False
         for i, prim in enumerate(self._primitives):

@@ -2,7 +2,7 @@
 
 Writes into OUTDIR (all or nothing, :func:`~mpeg4face.fap.atomic.atomic_directory`):
 
-- ``head.obj`` + ``head.mtl`` + ``head_texture.png``: the textured adapted head;
+- ``head.obj`` + ``head.mtl`` + ``texture.png``: the textured adapted head;
 - ``head.glb``: the same as glTF 2.0 with the texture embedded;
 - ``feature_points.json``: the head's annotations with the adapted pivots (so that loading
   ``head.obj`` again gives the adapted head with its pivots);

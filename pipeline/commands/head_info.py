@@ -50,7 +50,8 @@ def head_report(head) -> dict:
 def _text(report: dict) -> str:
     lines = [f"head: {report['name']}", "", f"{'part':<14}{'vertices':>10}{'faces':>8}  rigid"]
     for p in report["parts"]:
-        lines.append(f"{p['name']:<14}{p['vertices']:>10}{p['faces']:>8}  {'yes' if p['rigid'] else 'no'}")
+        rigid = "yes" if p["rigid"] else "no"
+        lines.append(f"{p['name']:<14}{p['vertices']:>10}{p['faces']:>8}  {rigid}")
     t = report["total"]
     lines.append(f"{'total':<14}{t['vertices']:>10}{t['faces']:>8}")
     lines += ["", f"feature points: {report['feature_points']}",

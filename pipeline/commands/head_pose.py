@@ -166,11 +166,16 @@ def _check_supported(spec: PoseSpec, table) -> None:
 
 
 def pose_images(specs: list[PoseSpec], *, size: int, views) -> list[tuple[str, np.ndarray]]:
-    """(file name, (size, size, 3) uint8 image) for every spec and view, on the generic head."""
+    """(file name, (size, size, 3) uint8 image) for every spec and view, on the generic head.
+
+    One camera frames the neutral and every posed head in every view, so the images of one
+    call share framing and lighting and can be compared pixel by pixel.
+    """
     from mpeg4face.assets.build_fat import load_generic_fat
     from mpeg4face.assets.head import load_generic_head
     from mpeg4face.fap.fat import HeadDeformer
-    from mpeg4face.render.views import render_head_view_set
+    from mpeg4face.render.offscreen import HeadRenderer
+    from mpeg4face.render.views import frame_views, head_pivot
 
     head = load_generic_head()
     table = load_generic_fat()
@@ -178,14 +183,18 @@ def pose_images(specs: list[PoseSpec], *, size: int, views) -> list[tuple[str, n
         _check_supported(spec, table)
     deformer = HeadDeformer(head.vertices, head.fapu(), table, pivots=head.pivots)
     frames = deformer(np.stack([s.values for s in specs]))
+    pivot = head_pivot(head)
+    camera = frame_views(np.concatenate([head.vertices, *frames]), views, pivot)
     images = []
     only_front = len(views) == 1 and views[0].stem == "front"
-    for spec, vertices in zip(specs, frames, strict=True):
-        posed = head.with_vertices(vertices)
-        rendered = render_head_view_set(posed, size=size, views=views)
-        for view in views:
-            name = spec.stem + ("" if only_front else f"_{view.stem}") + ".png"
-            images.append((name, rendered.images[view.name]))
+    with HeadRenderer.from_head(head, camera=camera, width=size, height=size) as renderer:
+        for spec, vertices in zip(specs, frames, strict=True):
+            renderer.set_vertices(vertices)
+            for view in views:
+                renderer.set_pose(view.pose(pivot))
+                image = renderer.render()
+                name = spec.stem + ("" if only_front else f"_{view.stem}") + ".png"
+                images.append((name, np.asarray(image)))
     return images
 
 

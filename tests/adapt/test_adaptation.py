@@ -125,10 +125,10 @@ def test_rigid_parts_move_rigidly_and_pivots_follow():
 
 def test_tree_path_equals_dense_path_on_the_small_head():
     a = adapt_head(HEAD, PHOTO, POINTS, texture=False)
-    dense = adaptation_module._apply_warp(HEAD, a.warp)
-    skin = HEAD.part("skin").vertex_slice
-    tree = a.warp.warp(HEAD.vertices[skin], method="tree")
-    np.testing.assert_allclose(dense[skin, :2] - HEAD.vertices[skin, :2], tree, atol=1e-9)
+    dense = adaptation_module._apply_warp(HEAD, a.warp, method="dense")
+    tree = adaptation_module._apply_warp(HEAD, a.warp, method="tree")
+    assert np.abs(dense - tree).max() < 1e-9
+    np.testing.assert_array_equal(dense, a.head.vertices)  # the small head took the dense path
 
 
 def test_subdivided_head_takes_the_tree_path_and_agrees(monkeypatch):

@@ -76,7 +76,7 @@ def test_calibration_nose_lands_and_eye_distance_matches():
                            eyes3d=eyes, eyes_px=eyes_px, image_size=(450, 450))
     # 1. focal length: f = |dp'| (D - z_ear) / |dP|
     assert cam.focal_px == pytest.approx(
-        np.linalg.norm(ears_px[0] - ears_px[1]) * (1000.0 + 15.0) / 160.0)
+        np.linalg.norm(ears_px[0] - ears_px[1]) * (CAMERA_DISTANCE_MM + 15.0) / 160.0)
     # 2. the projected nose tip lands on the marked one
     np.testing.assert_allclose(cam.project(nose)[0], nose_px, atol=1e-9)
     # 3. the projected outer eye corners are as far apart as the marked ones

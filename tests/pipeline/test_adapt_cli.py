@@ -1,0 +1,155 @@
+"""``mpeg4face adapt``: end to end on a real LFPW photo, and bad inputs (exit 2, nothing written)."""
+
+from __future__ import annotations
+
+import json
+import struct
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from mpeg4face.pipeline.cli import main
+
+LFPW = "faces/lfpw/lfpw_trainset_image_0002"
+
+
+def _inputs(shared_data: Path) -> tuple[Path, Path]:
+    photo = shared_data / f"{LFPW}.png"
+    pts = shared_data / f"{LFPW}.pts"
+    if not photo.exists():
+        pytest.skip(f"{photo} not in the shared data")
+    return photo, pts
+
+
+def _glb_json(path: Path) -> dict:
+    data = path.read_bytes()
+    magic, version, total = struct.unpack("<III", data[:12])
+    assert (magic, version, total) == (0x46546C67, 2, len(data))
+    length, kind = struct.unpack("<II", data[12:20])
+    assert kind == 0x4E4F534A
+    return json.loads(data[20 : 20 + length])
+
+
+@pytest.mark.data
+@pytest.mark.gl
+def test_adapt_end_to_end_with_preview(shared_data, tmp_path, capsys):
+    from mpeg4face.render.offscreen import gl_available
+
+    ok, reason = gl_available()
+    if not ok:
+        pytest.skip(reason)
+    photo, pts = _inputs(shared_data)
+    out = tmp_path / "adapted"
+    rc = main(["adapt", str(photo), "--points", str(pts), "-o", str(out), "--preview", "--json"])
+    assert rc == 0
+    summary = json.loads(capsys.readouterr().out)
+    assert summary["max_residual_px"] < 1e-6
+    names = {p.name for p in out.iterdir()}
+    assert {"head.obj", "head.mtl", "texture.png", "head.glb", "adaptation.json",
+            "feature_points.json", "preview.png"} <= names
+    assert not [n for n in names if n.startswith(".tmp")]
+
+    from mpeg4face.assets.head import load_generic_head, load_head_obj
+
+    generic = load_generic_head()
+    report = json.loads((out / "adaptation.json").read_text())
+    for key in ("controls", "estimated", "camera", "fapu", "rbf", "feature_points_projected",
+                "residuals_px", "pose", "timings_ms"):
+        assert key in report
+    assert report["controls"] == list(generic.control_points)
+    assert set(report["feature_points_projected"]) == set(generic.fp_positions())
+    assert max(report["residuals_px"].values()) < 1e-6
+    assert report["rbf"]["function"] == "phi_2_1"
+    assert report["vertex_count"] == len(generic.vertices)
+    # projected controls land on the marks (0-based pixels of the 1-based .pts)
+    raw = np.loadtxt(pts, skiprows=3, max_rows=68) - 1.0
+    nose = raw[30]  # iBUG 31 = 9.3
+    np.testing.assert_allclose(report["feature_points_projected"]["9.3"], nose, atol=1e-3)
+
+    # the OBJ reloads with the same indexing, the adapted pivots and the texture
+    head = load_head_obj(out / "head.obj")
+    assert head.vertices.shape == generic.vertices.shape
+    np.testing.assert_array_equal(head.faces, generic.faces)
+    assert head.texture is not None and head.uv is not None
+    assert "map_Kd" in (out / "head.mtl").read_text()
+    assert not np.allclose(head.pivots["eye_l"], generic.pivots["eye_l"])
+
+    # the GLB is glTF 2.0 with the texture embedded, and trimesh loads it textured
+    gltf = _glb_json(out / "head.glb")
+    assert gltf["asset"]["version"] == "2.0"
+    assert gltf["images"][0]["mimeType"] == "image/png" and "bufferView" in gltf["images"][0]
+    skin = next(m for m in gltf["materials"] if "baseColorTexture" in m["pbrMetallicRoughness"])
+    assert skin["pbrMetallicRoughness"]["baseColorTexture"]["index"] == 0
+    import trimesh
+
+    scene = trimesh.load(out / "head.glb", process=False)
+    assert sum(len(g.vertices) for g in scene.geometry.values()) == len(generic.vertices)
+    textured = [g for g in scene.geometry.values()
+                if getattr(g.visual, "material", None) is not None
+                and getattr(g.visual.material, "baseColorTexture", None) is not None]
+    assert textured and textured[0].visual.uv.shape == (len(textured[0].vertices), 2)
+
+    import cv2
+
+    preview = cv2.imread(str(out / "preview.png"))
+    ph = cv2.imread(str(photo))
+    assert preview.shape[0] == ph.shape[0] and preview.shape[1] == ph.shape[1] + 3 * ph.shape[0]
+
+
+@pytest.mark.data
+def test_adapt_without_preview_other_function_and_controls(shared_data, tmp_path, capsys):
+    photo, pts = _inputs(shared_data)
+    out = tmp_path / "o"
+    rc = main(["adapt", str(photo), "--points", str(pts), "-o", str(out), "--rbf", "phi_3_3",
+               "--radius", "0.2", "--controls", "9.3,3.7,3.12,8.3,8.4,2.1,10.9,10.10",
+               "--format", "ibug-pts"])
+    assert rc == 0
+    report = json.loads((out / "adaptation.json").read_text())
+    assert report["rbf"]["function"] == "phi_3_3" and report["rbf"]["radius_fraction"] == 0.2
+    assert report["controls"] == ["9.3", "3.7", "3.12", "8.3", "8.4", "2.1", "10.9", "10.10"]
+    assert {"10.9", "10.10"} <= set(report["estimated"])
+    assert "preview.png" not in {p.name for p in out.iterdir()}
+    assert "adapted head written to" in capsys.readouterr().out
+
+
+def _bad(args, tmp_path, capsys, match):
+    out = tmp_path / "never"
+    rc = main(["adapt", *args, "-o", str(out)])
+    err = capsys.readouterr().err
+    assert rc == 2, err
+    assert match in err
+    assert not out.exists()
+
+
+@pytest.mark.data
+def test_bad_inputs_exit_2_and_write_nothing(shared_data, tmp_path, capsys):
+    photo, pts = _inputs(shared_data)
+    _bad([str(photo), "--points", str(tmp_path / "missing.pts")], tmp_path, capsys,
+         "feature point file not found")
+    _bad([str(tmp_path / "missing.png"), "--points", str(pts)], tmp_path, capsys, "missing.png")
+    _bad([str(photo), "--points", str(pts), "--rbf", "gauss"], tmp_path, capsys,
+         "unknown radial basis function 'gauss'")
+    _bad([str(photo), "--points", str(pts), "--radius", "-1"], tmp_path, capsys,
+         "--radius -1 is outside")
+    _bad([str(photo), "--points", str(pts), "--controls", "9.3,77.1,3.7,3.12"], tmp_path, capsys,
+         "control point '77.1' is not a feature point")
+    _bad([str(photo), "--points", str(pts), "--format", "nope"], tmp_path, capsys,
+         "unknown feature point format 'nope'")
+    _bad([str(photo), "--points", str(pts), "--max-pitch", "2"], tmp_path, capsys,
+         "exceeds --max-pitch 2")
+    garbage = tmp_path / "garbage.pts"
+    garbage.write_text("version: 1\nn_points: 68\n{\n1 2\n}\n")
+    _bad([str(photo), "--points", str(garbage)], tmp_path, capsys, "garbage.pts")
+
+
+@pytest.mark.data
+def test_existing_output_folder_keeps_other_files_on_failure(shared_data, tmp_path, capsys):
+    photo, pts = _inputs(shared_data)
+    out = tmp_path / "keep"
+    out.mkdir()
+    (out / "notes.txt").write_text("mine")
+    rc = main(["adapt", str(photo), "--points", str(pts), "-o", str(out), "--rbf", "nope"])
+    assert rc == 2
+    assert sorted(p.name for p in out.iterdir()) == ["notes.txt"]
+    capsys.readouterr()
