@@ -261,8 +261,9 @@ def adapt_head(
     estimated = frozenset(fp for fp in needed if fp in points.estimated)
     h, w = photo.shape[:2]
     # only the points the adaptation uses are checked (validate_points compares all pairs)
-    used = FeaturePoints({fp: points[fp] for fp in needed}, estimated=points.estimated & set(needed),
-                         source=points.source, image_size=(w, h))
+    used = FeaturePoints({fp: points[fp] for fp in needed},
+                         estimated=points.estimated & set(needed), source=points.source,
+                         image_size=(w, h))
     validate_points(used, image_size=(w, h), required=(*ears, NOSE_TIP, *OUTER_EYE_CORNERS))
     timings["estimate"] = _lap(t0)
 

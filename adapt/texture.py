@@ -22,15 +22,18 @@ silhouette shows):
    singular point on the back of the head, where a plain image direction would have one at the
    back of the skull). A closed surface needs one such point (a continuous per-vertex UV map of
    the back cannot avoid it); an open neck has none, and a closed one has it at the bottom of
-   the neck, which no view within the paper's limits shows.
+   the neck, which no view within the paper's limits shows. Going down from the nose tip's
+   height to the neck's bottom, the fill position moves outward from the ring into a band
+   :data:`NECK_BAND` x the ring radius wide.
 3. **Fill colour.** Every texture pixel outside the photo-textured region (the rasterised
    triangles whose three vertices take the photo fully, its edge smoothed and feathered over
-   :data:`FEATHER_FRACTION` of the region's radius, at least :data:`FEATHER_PX`) is
-   painted by its row: hair colour above the eye line, skin colour below the mouth line, a
-   linear blend between. The skin colour is the median of the cheek and forehead patches of the
-   photo, the hair colour the median of a patch above the hairline (11.1), both sampled at the
-   adapted head's projected feature points. Hence the back of the head shows hair, the neck
-   skin, and the backs of the ears a hair-to-skin blend.
+   :data:`FEATHER_FRACTION` of the region's radius, at least :data:`FEATHER_PX`) is painted
+   with the fill: on the ring, by row (hair colour above the eye line, skin colour below the
+   mouth line, a linear blend between); in the outer band, skin. The skin colour is the median
+   of the cheek and forehead patches of the photo, the hair colour the median of a patch above
+   the hairline (11.1), both sampled at the adapted head's projected feature points. Hence the
+   back of the head shows hair, the neck (also at the back) skin, and the backs of the ears a
+   hair-to-skin blend.
 4. Parts named ``teeth*`` map to an ivory block and ``mouth*``/``tongue*`` to a dark-red block
    in the texture's top-left corner (outside the ring, never sampled by anything else).
 """
@@ -52,6 +55,11 @@ FACING_FILL = 0.05
 FACING_AXIS = -0.6
 #: Ring radius over the photo-textured region's largest radius from the face centre.
 RING_FACTOR = 1.12
+#: Radial width of the neck band outside the ring, as a fraction of the ring radius.
+NECK_BAND = 0.5
+#: The neck band is reached between these values of the height parameter s (0 at the nose tip's
+#: height, 1 at the neck's bottom).
+NECK_S = (0.35, 0.75)
 #: Feather width of the photo region's edge, pixels.
 FEATHER_PX = 3
 #: Feather width of the photo region's edge as a fraction of the region's radius.
@@ -274,13 +282,17 @@ def build_texture(
     beta = _smoothstep(facing, FACING_AXIS, FACING_FILL)[:, None]
     d = beta * d_img + (1.0 - beta) * d_axis
     d /= np.maximum(np.linalg.norm(d, axis=1, keepdims=True), 1e-9)
-    fill_px = centre + ring * d
+    # the neck goes to an outer band of the ring (painted skin), the rest of the back stays on
+    # the ring (painted by row: hair above the eyes): s = 0 at the nose tip's height, 1 at the neck
+    s = np.clip((front[1] - v[:, 1]) / max(front[1] - neck[1], 1e-9), 0.0, 1.0)
+    band = NECK_BAND * ring
+    fill_px = centre + (ring + band * _smoothstep(s, *NECK_S))[:, None] * d
 
     uv_px = weight[:, None] * proj + (1.0 - weight[:, None]) * fill_px
 
     # texture size: the photo plus a margin that holds the ring
-    lo = np.minimum(uv_px.min(axis=0), centre - ring) - 4.0
-    hi = np.maximum(uv_px.max(axis=0), centre + ring) + 4.0
+    lo = np.minimum(uv_px.min(axis=0), centre - ring - band) - 4.0
+    hi = np.maximum(uv_px.max(axis=0), centre + ring + band) + 4.0
     need = max(-lo[0], -lo[1], hi[0] - (w - 1), hi[1] - (h - 1), 0.0)
     margin = int(np.ceil(max(need, MIN_MARGIN_PX)))
     big_h = -(-(h + 2 * margin) // SIDE_MULTIPLE) * SIDE_MULTIPLE
@@ -294,13 +306,20 @@ def build_texture(
 
     # fill colours and the texture image
     skin, hair = sample_fill_colours(photo, fp_px)
-    rows = np.arange(big_h, dtype=np.float64) - margin
     y_eye = _mean_y(fp_px, ("3.7", "3.12"), default=0.4 * h)
     y_mouth = _mean_y(fp_px, ("8.3", "8.4"), default=0.7 * h)
-    t = np.clip((rows - y_eye) / max(y_mouth - y_eye, 1.0), 0.0, 1.0)[:, None]
-    fill_rows = (1.0 - t) * np.array(hair, float) + t * np.array(skin, float)
-    column = np.clip(np.round(fill_rows), 0, 255).astype(np.uint8)[:, None, :]
-    image = cv2.resize(column, (big_w, big_h), interpolation=cv2.INTER_NEAREST)
+    # outer band -> skin; computed on a coarse grid (the field is smooth) and scaled up
+    step = 8
+    gy = np.arange(0, big_h + step, step, dtype=np.float64) - margin
+    gx = np.arange(0, big_w + step, step, dtype=np.float64) - margin
+    rho = np.hypot(gx[None, :] - centre[0], gy[:, None] - centre[1])
+    outer = _smoothstep(rho, ring + 0.3 * band, ring + 0.7 * band)[..., None]
+    t_g = np.clip((gy - y_eye) / max(y_mouth - y_eye, 1.0), 0.0, 1.0)[:, None, None]
+    row_rgb = (1.0 - t_g) * np.array(hair, float) + t_g * np.array(skin, float)
+    coarse = (1.0 - outer) * row_rgb + outer * np.array(skin, float)
+    coarse = np.clip(np.round(coarse), 0, 255).astype(np.uint8)
+    image = cv2.resize(coarse, (len(gx) * step, len(gy) * step),
+                       interpolation=cv2.INTER_LINEAR)[:big_h, :big_w].copy()
 
     if filled_faces is None:
         filled_faces = ~blocked[f].any(axis=1)

@@ -49,8 +49,6 @@ from pathlib import Path
 
 import numpy as np
 import scipy.sparse as sp
-from scipy.sparse.csgraph import dijkstra
-
 from mpeg4face.assets.head import HeadModel, generic_head_dir, load_generic_head
 from mpeg4face.fap.fat import (
     FaceAnimationTable,
@@ -62,6 +60,7 @@ from mpeg4face.fap.fat import (
     write_fat,
 )
 from mpeg4face.fap.standard import FAPS
+from scipy.sparse.csgraph import dijkstra
 
 #: The committed table.
 FAT_NAME = "fat.json"
@@ -409,7 +408,7 @@ def _eyelids(b: _Builder) -> None:
         tgt_u = np.stack([np.interp(pu[:, 0], pl[:, 0], pl[:, k]) for k in range(3)], axis=1)
         tgt_l = np.stack([np.interp(pl[:, 0], pu[:, 0], pu[:, k]) for k in range(3)], axis=1)
 
-        def path(p0: np.ndarray, p1: np.ndarray) -> np.ndarray:
+        def path(p0: np.ndarray, p1: np.ndarray, centre: np.ndarray = centre) -> np.ndarray:
             """(m, 4, 3) per-unit displacement in the four intervals of ``borders``."""
             mid = 0.5 * (p0 + p1)
             r = 0.5 * (np.linalg.norm(p0 - centre, axis=1) + np.linalg.norm(p1 - centre, axis=1))

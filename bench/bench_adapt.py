@@ -125,7 +125,6 @@ def _fmt(x) -> str:  # noqa: ANN001
 
 
 def accuracy(head: HeadModel, photos: list[dict], *, quick: bool) -> dict:
-    frontal = [p for p in photos if p["group"] == "frontal"]
     controls = head.control_points
     names = [p["name"] for p in photos]
     results: dict = {}

@@ -4,7 +4,8 @@ Run: ``.venv/bin/python bench/bench_deform.py [--frames 2000] [--repeats 7]``
 
 Cases (median of the repeats; frames/s = frames / median time):
 
-- batched, translations only: all low-level FAPs except jaw/eyeball/head rotations;
+- batched, translations only: all low-level FAPs except jaw/eyeball/head rotations, written
+  into a preallocated ``out=`` array, and into a new array (which pays for the fresh memory);
 - batched, with rotations: the same plus open_jaw, eyeball yaw/pitch and head pitch/yaw/roll;
 - single frame, both variants: one ``HeadDeformer`` call per frame (Python overhead included);
 - ``deform()`` one-shot: binds the table to the head on every call (what a careless caller pays).
@@ -19,10 +20,9 @@ import statistics
 import time
 
 import numpy as np
-
 from mpeg4face.assets.build_fat import load_generic_fat
 from mpeg4face.assets.head import load_generic_head
-from mpeg4face.fap.fat import HeadDeformer, deform
+from mpeg4face.fap.fat import CHUNK_FRAMES, HeadDeformer, deform
 from mpeg4face.fap.standard import FAPS
 
 ROTATION_FAPS = (3, 23, 24, 25, 26, 48, 49, 50)
@@ -67,15 +67,19 @@ def main(argv: list[str] | None = None) -> int:
     print(
         f"generic head: {len(head.vertices)} vertices; FAT: {len(table.meshes)} mesh entries, "
         f"{len(table.transforms)} rotations, basis {comp.basis.shape[0]} x {comp.basis.shape[1]}"
-        f" ({comp.basis.nnz} non-zeros, {'dense' if comp.dense is not None else 'sparse'} "
-        "product)"
+        f" ({comp.basis.nnz} non-zeros in {comp.rows.size} rows); chunks of {CHUNK_FRAMES} frames"
     )
     rows = []
+    out = np.empty((args.frames, len(head.vertices), 3))
     for rotations in (False, True):
         label = "with rotations" if rotations else "translations only"
         batch = _frames(args.frames, table, rotations=rotations)
+        t = _time(lambda b=batch: deformer(b, out=out), args.repeats)
+        rows.append((f"batched {args.frames} into out=, {label}", args.frames / t,
+                     t / args.frames))
         t = _time(lambda b=batch: deformer(b), args.repeats)
-        rows.append((f"batched {args.frames}, {label}", args.frames / t, t / args.frames))
+        rows.append((f"batched {args.frames}, new array, {label}", args.frames / t,
+                     t / args.frames))
     for rotations in (False, True):
         label = "with rotations" if rotations else "translations only"
         frames = _frames(args.single, table, rotations=rotations, seed=1)
@@ -96,9 +100,9 @@ def main(argv: list[str] | None = None) -> int:
     rows.append(("deform() one-shot, with rotations", 50 / t, t / 50))
 
     base = rows[0][1]
-    print(f"{'case':<44} {'frames/s':>12} {'us/frame':>10} {'ratio':>7}")
+    print(f"{'case':<52} {'frames/s':>12} {'us/frame':>10} {'ratio':>7}")
     for name, fps, sec in rows:
-        print(f"{name:<44} {fps:>12,.0f} {sec * 1e6:>10.1f} {fps / base:>7.2f}")
+        print(f"{name:<52} {fps:>12,.0f} {sec * 1e6:>10.1f} {fps / base:>7.2f}")
     return 0
 
 

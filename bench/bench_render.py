@@ -3,10 +3,11 @@
     .venv/bin/python bench/bench_render.py [--size 512] [--frames 60] [--json]
 
 Each backend runs in its own subprocess (a process renders with one GL platform). Printed:
-median milliseconds per frame for render + colour read-back of the head (static, MSAA on/off,
-with depth read-back), for per-frame deformation by each method (update = new positions +
-smooth normals uploaded; total = update + render), and for each standard view; ratios are
-against "static, MSAA on" on EGL.
+the median (and fastest) milliseconds per frame for render + colour read-back of the head
+(static, MSAA on/off, with depth read-back), for per-frame deformation by each method
+(update = new positions + smooth normals uploaded; total = update + render), and for each
+standard view; ratios are against "static, MSAA on" on EGL (>1 = faster). Cases run
+round-robin, so load from other processes spreads over all of them.
 
 Update methods: ``buffer`` (glBufferSubData into the live vertex buffers, what HeadRenderer
 does), ``rebuild`` (new pyrender Primitives sharing the materials), ``from_trimesh`` (a new
@@ -31,14 +32,16 @@ def format_table(rows: list[dict[str, Any]], *, baseline: str) -> str:
     with fps and the ratio of the baseline's ms to each row's ms (>1 = faster)."""
     base = next((r["ms"] for r in rows if r["case"] == baseline), None)
     width = max(len(r["case"]) for r in rows)
-    lines = [f"{'case':<{width}}  {'update ms':>9}  {'total ms':>8}  {'fps':>6}  "
-             f"{'vs ' + baseline:>{max(8, len(baseline) + 3)}}"]
+    rw = max(8, len(baseline) + 3)
+    lines = [f"{'case':<{width}}  {'update ms':>9}  {'total ms':>8}  {'min ms':>6}  {'fps':>6}  "
+             f"{'vs ' + baseline:>{rw}}"]
     for r in rows:
         update = f"{r['update_ms']:9.2f}" if r.get("update_ms") is not None else f"{'':9}"
+        fastest = f"{r['min_ms']:6.1f}" if r.get("min_ms") is not None else f"{'':6}"
         ratio = f"{base / r['ms']:.2f}x" if base else "-"
-        lines.append(f"{r['case']:<{width}}  {update}  {r['ms']:8.2f}  {1000.0 / r['ms']:6.1f}  "
-                     f"{ratio:>{max(8, len(baseline) + 3)}}" + (f"  {r['note']}" if r.get("note")
-                                                                  else ""))
+        note = f"  {r['note']}" if r.get("note") else ""
+        lines.append(f"{r['case']:<{width}}  {update}  {r['ms']:8.2f}  {fastest}  "
+                     f"{1000.0 / r['ms']:6.1f}  {ratio:>{rw}}{note}")
     return "\n".join(lines)
 
 
@@ -68,8 +71,8 @@ def _load_head() -> tuple[Any, str]:
 
 def _measure(cases: dict[str, Any], frames: int, rounds: int = 4, warmup: int = 5) -> dict:
     """Time each case's step ``frames`` times, round-robin in ``rounds`` slices (so that load
-    from other processes spreads over all cases). Returns name -> (median ms, median update
-    ms or None)."""
+    from other processes spreads over all cases). Returns name -> (median ms, fastest ms,
+    median update ms or None)."""
     times: dict[str, list[float]] = {name: [] for name in cases}
     updates: dict[str, list[float]] = {name: [] for name in cases}
     for step in cases.values():
@@ -84,7 +87,7 @@ def _measure(cases: dict[str, Any], frames: int, rounds: int = 4, warmup: int = 
                 times[name].append((time.perf_counter() - start) * 1000.0)
                 if update_ms is not None:
                     updates[name].append(update_ms)
-    return {name: (statistics.median(times[name]),
+    return {name: (statistics.median(times[name]), min(times[name]),
                    statistics.median(updates[name]) if updates[name] else None)
             for name in cases}
 
@@ -93,7 +96,7 @@ def worker(backend: str, size: int, frames: int) -> list[dict[str, Any]]:
     """All measurements for one backend (call in a fresh process)."""
     import trimesh
     from mpeg4face.render.offscreen import HeadRenderer, VertexNormals, _part_material
-    from mpeg4face.render.views import render_head_view_set
+    from mpeg4face.render.views import DEFAULT_VIEWS, frame_views, head_pivot
 
     head, head_name = _load_head()
     v0 = np.asarray(head.vertices, dtype=np.float64)
@@ -156,21 +159,25 @@ def worker(backend: str, size: int, frames: int) -> list[dict[str, Any]]:
             return update_ms
 
         cases[f"{backend} deform from_trimesh {label}"] = naive
+    # the standard views as `head render` draws them: pose, colour + depth, MSAA on
+    pivot = head_pivot(head)
+    views_hr = HeadRenderer.from_head(head, width=size, height=size, backend=backend,
+                                      camera=frame_views(v0, DEFAULT_VIEWS, pivot))
+    for view in DEFAULT_VIEWS:
+        pose = view.pose(pivot)
+
+        def draw_view(pose=pose):
+            views_hr.set_pose(pose)
+            views_hr.render(depth=True)
+
+        cases[f"{backend} view {view.name} +depth"] = draw_view
     results = _measure(cases, frames)
-    for hr in renderers.values():
+    for hr in (*renderers.values(), views_hr):
         hr.close()
     rows: list[dict[str, Any]] = []
-    for name, (ms, update_ms) in results.items():
-        rows.append({"case": name, "ms": ms, "update_ms": update_ms,
+    for name, (ms, fastest, update_ms) in results.items():
+        rows.append({"case": name, "ms": ms, "min_ms": fastest, "update_ms": update_ms,
                      "note": note if not rows else ""})
-    # the standard views (colour + depth, MSAA on), median of 5 passes
-    per_view: dict[str, list[float]] = {}
-    for _ in range(5):
-        view_set = render_head_view_set(head, size=size, backend=backend)
-        for name, ms in view_set.render_ms.items():
-            per_view.setdefault(name, []).append(ms)
-    for name, values in per_view.items():
-        rows.append({"case": f"{backend} view {name} +depth", "ms": statistics.median(values)})
     return rows
 
 

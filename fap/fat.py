@@ -83,6 +83,8 @@ from .standard import FAPS
 FORMAT = "mpeg4face-fat"
 VERSION = 1
 N_FAPS = 68
+#: Frames deformed together; small enough for the working set to stay in cache.
+CHUNK_FRAMES = 64
 #: The low-level FAPs a table may define.
 LOW_LEVEL_FAPS = tuple(range(3, 69))
 
@@ -313,7 +315,8 @@ class _Compiled:
     hi: np.ndarray  # (C,) upper bound (+inf for the last interval)
     zero_offset: np.ndarray  # (C,) clip(0, lo, hi)
     column_fapu: tuple[str, ...]  # (C,) FAPU name of each column
-    dense: np.ndarray | None  # (C, 3n) dense transpose, when the basis is dense enough
+    rows: np.ndarray  # (r,) int64 rows of the basis (3 * vertex + axis) with any entry
+    touched: sp.csr_matrix  # (r, C) the basis restricted to ``rows``
 
 
 def _compile(table: FaceAnimationTable) -> _Compiled:
@@ -347,9 +350,7 @@ def _compile(table: FaceAnimationTable) -> _Compiled:
     lo_a = np.array(lo, dtype=np.float64)
     hi_a = np.array(hi, dtype=np.float64)
     names = tuple(FAPS[f - 1].fapu or "" for f in col_fap)
-    dense = None
-    if col and basis.nnz > 0.05 * n3 * col:
-        dense = np.ascontiguousarray(basis.T.toarray())
+    rows = np.unique(basis.nonzero()[0]).astype(np.int64)
     return _Compiled(
         basis=basis,
         column_fap=np.array(col_fap, dtype=np.int64),
@@ -357,7 +358,8 @@ def _compile(table: FaceAnimationTable) -> _Compiled:
         hi=hi_a,
         zero_offset=np.clip(0.0, lo_a, hi_a),
         column_fapu=names,
-        dense=dense,
+        rows=rows,
+        touched=sp.csr_matrix(basis[rows]),
     )
 
 
@@ -474,6 +476,7 @@ class HeadDeformer:
             raise ValueError(f"neutral must be ({table.n_vertices}, 3), got {neutral.shape}")
         self.neutral = neutral
         self.neutral.flags.writeable = False
+        self._neutral_flat = neutral.reshape(1, -1)
         self.fapu = fapu
         self.table = table
         comp = table._compiled
@@ -520,61 +523,81 @@ class HeadDeformer:
         self._bound[first.group] = group
         return group
 
-    def __call__(self, values: np.ndarray) -> np.ndarray:
-        """(n, 3) or (f, n, 3) float64 vertices for (68,) or (f, 68) FAP values."""
+    def __call__(self, values: np.ndarray, *, out: np.ndarray | None = None) -> np.ndarray:
+        """(n, 3) or (f, n, 3) float64 vertices for (68,) or (f, 68) FAP values.
+
+        ``out`` (f, n, 3) float64 C-contiguous, if given, receives the result (no allocation:
+        the fast path for long streams). Frames are processed in chunks of
+        :data:`CHUNK_FRAMES`, so the working set stays in cache.
+        """
         vals = np.asarray(values, dtype=np.float64)
         single = vals.ndim == 1
         vals = np.atleast_2d(vals)
         if vals.ndim != 2 or vals.shape[1] != N_FAPS:
             raise ValueError(f"values must be (68,) or (f, 68), got {np.shape(values)}")
+        f = vals.shape[0]
+        n = self.table.n_vertices
+        if out is None:
+            out = np.empty((f, n, 3), dtype=np.float64)
+        elif out.shape != (f, n, 3) or out.dtype != np.float64 or not out.flags.c_contiguous:
+            raise ValueError(f"out must be a C-contiguous float64 array of shape {(f, n, 3)}")
         vals = np.where(self._unidirectional & (vals < 0), 0.0, vals)
-        out = self.translate(vals)
-        for entries in self._members:
-            cols = [t.fap - 1 for t in entries]
-            if not np.any(vals[:, cols]):
-                continue
-            self._apply(out, self._group(entries), vals)
+        for start in range(0, f, CHUNK_FRAMES):
+            chunk = vals[start:start + CHUNK_FRAMES]
+            block = out[start:start + CHUNK_FRAMES]
+            self._translate_into(chunk, block)
+            for entries in self._members:
+                cols = [t.fap - 1 for t in entries]
+                if np.any(chunk[:, cols]):
+                    self._apply(block, self._group(entries), chunk)
         return out[0] if single else out
 
     def translate(self, vals: np.ndarray) -> np.ndarray:
         """(f, n, 3) neutral + summed mesh displacements for (f, 68) values (no rotations)."""
-        comp = self._comp
+        vals = np.atleast_2d(np.asarray(vals, dtype=np.float64))
         vals = np.where(self._unidirectional & (vals < 0), 0.0, vals)
-        f = vals.shape[0]
-        n = self.table.n_vertices
-        if comp.column_fap.size == 0:
-            return np.broadcast_to(self.neutral, (f, n, 3)).copy()
+        out = np.empty((vals.shape[0], self.table.n_vertices, 3))
+        for start in range(0, vals.shape[0], CHUNK_FRAMES):
+            self._translate_into(vals[start:start + CHUNK_FRAMES],
+                                 out[start:start + CHUNK_FRAMES])
+        return out
+
+    def _translate_into(self, vals: np.ndarray, block: np.ndarray) -> None:
+        comp = self._comp
+        flat = block.reshape(block.shape[0], -1)
+        np.copyto(flat, self._neutral_flat)
+        if comp.rows.size == 0:
+            return
         p = vals[:, comp.column_fap - 1]
         coeff = (np.clip(p, comp.lo, comp.hi) - comp.zero_offset) * self._unit
-        if comp.dense is not None:
-            disp = coeff @ comp.dense  # (f, 3n)
-        else:
-            disp = np.ascontiguousarray((comp.basis @ coeff.T).T)
-        out = disp.reshape(f, n, 3)
-        out += self.neutral
-        return out
+        flat[:, comp.rows] += (comp.touched @ coeff.T).T
 
     @staticmethod
     def _apply(out: np.ndarray, group: _Group, vals: np.ndarray) -> None:
         f = vals.shape[0]
         angles = vals[:, group.columns] * group.rates  # (f, r)
-        rot = np.broadcast_to(np.eye(3), (f, 3, 3))
-        shift = angles @ group.glides  # (f, 3)
+        rot = None
         for j in range(group.columns.size):
-            rot = rotation_matrices(group.axes[j], angles[:, j]) @ rot
-        rot_t = rot.transpose(0, 2, 1)
+            r = rotation_matrices(group.axes[j], angles[:, j])
+            rot = r if rot is None else r @ rot
+        rot_t = np.ascontiguousarray(rot.transpose(0, 2, 1))
+        shift = angles @ group.glides  # (f, 3)
         c = group.centre
         if group.whole:
             out -= c
-            out[...] = out @ rot_t
-            out += c + shift[:, None, :]
+            np.matmul(out, rot_t, out=out)
+            out += (c + shift)[:, None, :]
             return
         rel = out[:, group.index] - c  # (f, m, 3)
-        moved = rel @ rot_t + shift[:, None, :]
+        moved = np.matmul(rel, rot_t)
+        moved += shift[:, None, :]
         if group.rigid:
-            out[:, group.index] = moved + c
+            moved += c
+            out[:, group.index] = moved
         else:
-            out[:, group.index] += group.weights[None, :, None] * (moved - rel)
+            moved -= rel
+            moved *= group.weights[None, :, None]
+            out[:, group.index] += moved
 
 
 def deform(
@@ -680,7 +703,7 @@ def stream_values(
 
 
 def targets_array(targets: Mapping[int, Mapping[int, float]], rows: int) -> np.ndarray:
-    """(rows, 68) float64 from ``{row: {fap number: value}}`` (e.g. viseme or expression targets)."""
+    """(rows, 68) float64 from ``{row: {fap number: value}}`` (viseme or expression targets)."""
     out = np.zeros((rows, N_FAPS), dtype=np.float64)
     for row, faps in targets.items():
         for number, value in faps.items():

@@ -80,8 +80,9 @@ def compose_preview(photo: np.ndarray, adaptation: Adaptation, *, renders: bool 
                                                                  backend=backend), strict=True):
             img = cv2.resize(img, (h, h), interpolation=cv2.INTER_AREA)
             img = np.ascontiguousarray(img)
-            cv2.putText(img, label, (8, 24), cv2.FONT_HERSHEY_SIMPLEX, 0.6, (20, 20, 20), 1,
-                        cv2.LINE_AA)
+            scale = h / 512.0
+            cv2.putText(img, label, (int(8 * scale), int(24 * scale)), cv2.FONT_HERSHEY_SIMPLEX,
+                        0.6 * scale, (20, 20, 20), max(1, int(round(scale))), cv2.LINE_AA)
             panels.append(img)
     return np.concatenate(panels, axis=1)
 

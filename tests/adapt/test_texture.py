@@ -5,7 +5,6 @@ from __future__ import annotations
 import numpy as np
 import pytest
 import trimesh
-
 from mpeg4face.adapt.camera import Camera
 from mpeg4face.adapt.texture import (
     CAVITY_RGB,
@@ -87,8 +86,8 @@ def test_fill_rule_back_vertices_get_the_fill_colour_not_the_face():
     back = skin & (facing <= FACING_FILL)
     assert np.all(tex.photo_weight[back] == 0.0)
     assert back.sum() > 300  # the back half of the ellipsoid
-    # every back vertex and every all-back triangle's centroid samples a fill pixel: the fill is
-    # uniform along a row, so it equals the texture's left border pixel (column 2) of that row
+    # every back vertex and every all-back triangle's centroid samples a fill pixel: a blend of
+    # the sampled hair and skin colours (the noise photo's pixels are almost never on that line)
     tri = faces[back[faces].all(axis=1)]
     # a closed surface must have one point where the fill direction turns all the way round
     # (topology); the rule puts it where the nose-to-neck axis leaves the surface, the bottom
@@ -96,8 +95,16 @@ def test_fill_rule_back_vertices_get_the_fill_colour_not_the_face():
     assert low.sum() <= 20  # of ~700 back triangles
     tri = tri[~low]
     uv = np.concatenate([tex.uv[back], tex.uv[tri].mean(axis=1)])
-    colour, _, y = _sample(tex.image, uv)
-    np.testing.assert_array_equal(colour, tex.image[y, 20])
+    colour, _, _ = _sample(tex.image, uv)
+    hair, skin = np.array(tex.hair_rgb, float), np.array(tex.skin_rgb, float)
+    lam = np.clip((colour - hair) @ (skin - hair) / ((skin - hair) @ (skin - hair)), 0, 1)
+    off_line = np.abs(colour - (hair + lam[:, None] * (skin - hair))).max(axis=1)
+    assert off_line.max() <= 2.0
+    # and photo pixels are off that line: the check can fail
+    photo_uv = tex.uv[skin & (tex.photo_weight >= 1.0)]
+    c2, _, _ = _sample(tex.image, photo_uv)
+    lam2 = np.clip((c2 - hair) @ (skin - hair) / ((skin - hair) @ (skin - hair)), 0, 1)
+    assert np.median(np.abs(c2 - (hair + lam2[:, None] * (skin - hair))).max(axis=1)) > 20
     # back UVs lie outside the photo-textured region (beyond the projected head)
     proj_front = CAM.project(verts[skin & (tex.photo_weight >= 1.0)])
     centre = proj_front.mean(axis=0)
@@ -115,8 +122,14 @@ def test_fill_colours_are_the_sampled_skin_and_hair():
     assert skin == (200, 150, 120) and hair == (40, 30, 20)
     tex = build_texture(verts, faces, CAM, photo, _fps(verts), teeth_vertices=teeth)
     m = tex.margin_px
-    assert tuple(tex.image[m + 20, 2]) == (40, 30, 20)  # above the eye line: hair
-    assert tuple(tex.image[m + 300, 2]) == (200, 150, 120)  # below the mouth: skin
+    # on the ring (the back of the head): hair above the eye line, skin below the mouth
+    back = ~teeth & (tex.photo_weight <= 0.0) & (verts[:, 1] > 60.0)
+    colour, _, _ = _sample(tex.image, tex.uv[back])
+    assert np.abs(colour.astype(int) - (40, 30, 20)).max() <= 2
+    neck = ~teeth & (tex.photo_weight <= 0.0) & (verts[:, 1] < -100.0)
+    colour, _, _ = _sample(tex.image, tex.uv[neck])
+    assert np.abs(colour.astype(int) - (200, 150, 120)).max() <= 2
+    assert tuple(tex.image[m + 300, m + 2]) == (200, 150, 120)  # the photo itself (skin)
 
 
 def test_teeth_and_cavity_blocks():

@@ -1,4 +1,4 @@
-"""``mpeg4face adapt``: end to end on a real LFPW photo, and bad inputs (exit 2, nothing written)."""
+"""``mpeg4face adapt``: end to end on a real LFPW photo; bad inputs exit 2 and write nothing."""
 
 from __future__ import annotations
 
@@ -8,7 +8,6 @@ from pathlib import Path
 
 import numpy as np
 import pytest
-
 from mpeg4face.pipeline.cli import main
 
 LFPW = "faces/lfpw/lfpw_trainset_image_0002"
