@@ -574,7 +574,6 @@ class HeadDeformer:
 
     @staticmethod
     def _apply(out: np.ndarray, group: _Group, vals: np.ndarray) -> None:
-        f = vals.shape[0]
         angles = vals[:, group.columns] * group.rates  # (f, r)
         rot = None
         for j in range(group.columns.size):

@@ -53,6 +53,14 @@ def _sample(image, uv):
     return image[y, x], x, y
 
 
+def _off_fill_line(tex, colour):
+    """Distance (max over RGB) of each colour from the hair-to-skin segment."""
+    hair, skin = np.array(tex.hair_rgb, float), np.array(tex.skin_rgb, float)
+    c = colour.astype(float)
+    lam = np.clip((c - hair) @ (skin - hair) / ((skin - hair) @ (skin - hair)), 0, 1)
+    return np.abs(c - (hair + lam[:, None] * (skin - hair))).max(axis=1)
+
+
 def test_vertex_normals_of_a_sphere_point_outward():
     sph = trimesh.creation.icosphere(subdivisions=2)
     n = vertex_normals(sph.vertices, sph.faces)
@@ -96,15 +104,10 @@ def test_fill_rule_back_vertices_get_the_fill_colour_not_the_face():
     tri = tri[~low]
     uv = np.concatenate([tex.uv[back], tex.uv[tri].mean(axis=1)])
     colour, _, _ = _sample(tex.image, uv)
-    hair, skin = np.array(tex.hair_rgb, float), np.array(tex.skin_rgb, float)
-    lam = np.clip((colour - hair) @ (skin - hair) / ((skin - hair) @ (skin - hair)), 0, 1)
-    off_line = np.abs(colour - (hair + lam[:, None] * (skin - hair))).max(axis=1)
-    assert off_line.max() <= 2.0
+    assert _off_fill_line(tex, colour).max() <= 2.0
     # and photo pixels are off that line: the check can fail
-    photo_uv = tex.uv[skin & (tex.photo_weight >= 1.0)]
-    c2, _, _ = _sample(tex.image, photo_uv)
-    lam2 = np.clip((c2 - hair) @ (skin - hair) / ((skin - hair) @ (skin - hair)), 0, 1)
-    assert np.median(np.abs(c2 - (hair + lam2[:, None] * (skin - hair))).max(axis=1)) > 20
+    c2, _, _ = _sample(tex.image, tex.uv[skin & (tex.photo_weight >= 1.0)])
+    assert np.median(_off_fill_line(tex, c2)) > 20
     # back UVs lie outside the photo-textured region (beyond the projected head)
     proj_front = CAM.project(verts[skin & (tex.photo_weight >= 1.0)])
     centre = proj_front.mean(axis=0)

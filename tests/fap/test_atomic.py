@@ -1,5 +1,4 @@
 import pytest
-
 from mpeg4face.fap.atomic import atomic_directory, atomic_path
 
 

@@ -1,9 +1,8 @@
 import numpy as np
 import pytest
-
 from mpeg4face.fap import standard
-from mpeg4face.fap.fapu import AU_RAD, FAPU, compute_fapu
 from mpeg4face.fap.errors import InputError
+from mpeg4face.fap.fapu import AU_RAD, FAPU, compute_fapu
 
 
 def test_table_has_68_faps_in_order():

@@ -1,6 +1,5 @@
 import numpy as np
 import pytest
-
 from mpeg4face.fap.stream import N_FAPS, FAPStream
 
 
