@@ -23,9 +23,9 @@ pivots.
 The support radius is a fraction of the largest distance between two vertices of the head
 (paper §5: 0.1 to 0.25). That distance is computed from the convex hull once per vertex array
 and cached. ``bench/bench_adapt.py`` measures the accuracy of every function and radius: for
-every function the held-out error grows with the radius over the paper's range, and the default
-phi(2,1) at 0.10 (29 mm on the generic head) is within 0.06 % of the best pair (phi(3,3) at 0.10)
-while no radius folds a camera-facing triangle; hence :data:`DEFAULT_RADIUS` = 0.10.
+every function but phi(0,0) the held-out error grows with the radius over the paper's range, the
+default phi(2,1) at 0.10 (29 mm on the generic head) is within 0.1 % of the best pair of all,
+and no function or radius folds a camera-facing triangle; hence :data:`DEFAULT_RADIUS` = 0.10.
 """
 
 from __future__ import annotations
@@ -52,6 +52,9 @@ from .validate import validate_points
 #: Default support radius, as a fraction of the head's largest vertex distance.
 DEFAULT_RADIUS = 0.10
 #: Default pose limits (beyond them the photo is rejected; the paper's +-10/+-5 deg warn).
+#: The pitch limit is wider than :func:`~mpeg4face.adapt.pose.check_pose`'s 15 deg because the
+#: affine pose against the generic head reads 13 to 19 deg of pitch on the four LFPW portraits
+#: of the bench, which adapt well (the generic head's depth profile biases pitch).
 DEFAULT_MAX_YAW_DEG = 20.0
 DEFAULT_MAX_PITCH_DEG = 25.0
 #: The points the calibration needs besides the ears.

@@ -30,8 +30,8 @@ Calibration (:func:`calibrate_camera`), in the paper's order:
 
 Why D = 600 mm (measured, ``bench/bench_adapt.py``): with the default RBF the held-out landmark
 error on the five frontal annotated photos is lowest at 600 mm among 150, 300, 450, 600, 1000,
-2000 mm and orthographic (5.40 % of the eye distance; 450 and 1000 mm are within 0.05 %, 300 mm
-is 0.5 % worse and 150 mm breaks down, orthographic is 0.3 % worse). 600 mm is also a usual
+2000 mm and orthographic (5.67 % of the eye distance; 450 and 1000 mm are within 0.06 %,
+300 mm is 0.4 % worse, 150 mm breaks down, orthographic is 0.3 % worse). 600 mm is also a usual
 distance for a head-and-shoulders photo, so the paper's "same distance" hypothesis is plausible
 there.
 """

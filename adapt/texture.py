@@ -25,15 +25,16 @@ silhouette shows):
    the neck, which no view within the paper's limits shows. Going down from the nose tip's
    height to the neck's bottom, the fill position moves outward from the ring into a band
    :data:`NECK_BAND` x the ring radius wide.
-3. **Fill colour.** Every texture pixel outside the photo-textured region (the rasterised
-   triangles whose three vertices take the photo fully, its edge smoothed and feathered over
-   :data:`FEATHER_FRACTION` of the region's radius, at least :data:`FEATHER_PX`) is painted
-   with the fill: on the ring, by row (hair colour above the eye line, skin colour below the
-   mouth line, a linear blend between); in the outer band, skin. The skin colour is the median
-   of the cheek and forehead patches of the photo, the hair colour the median of a patch above
-   the hairline (11.1), both sampled at the adapted head's projected feature points. Hence the
-   back of the head shows hair, the neck (also at the back) skin, and the backs of the ears a
-   hair-to-skin blend.
+3. **Fill colour.** The texture is the photo blended over the fill with the photo weight as
+   alpha: each camera-facing triangle is painted (in the photo's pixels) with the mean photo
+   weight of its vertices and the result smoothed over :data:`FEATHER_FRACTION` of the photo
+   region's radius (at least :data:`FEATHER_PX`), so the photo fades out exactly where the
+   mesh's UVs blend towards the fill. The fill is, on the ring, painted by row (hair colour
+   above the eye line, skin colour below the mouth line, a linear blend between) and, in the
+   outer band, skin. The skin colour is the median of the cheek and forehead patches of the
+   photo, the hair colour the median of a patch above the hairline (11.1), both sampled at the
+   adapted head's projected feature points. Hence the back of the head shows hair, the neck
+   (also at the back) skin, and the backs of the ears a hair-to-skin blend.
 4. Parts named ``teeth*`` map to an ivory block and ``mouth*``/``tongue*`` to a dark-red block
    in the texture's top-left corner (outside the ring, never sampled by anything else).
 """
@@ -126,31 +127,43 @@ def vertex_normals(vertices: np.ndarray, faces: np.ndarray) -> np.ndarray:
 SPLAT_AREA_PX2 = 4.0
 
 
-def _region_mask(tri_px: np.ndarray, shape: tuple[int, int]) -> np.ndarray:
-    """(h, w) uint8 mask (255 inside) of the union of (k, 3, 2) pixel triangles.
+#: Photo weights are painted in this many levels.
+WEIGHT_LEVELS = 8
 
-    Triangles are rasterised one by one (``cv2.fillPoly``); for dense meshes whose triangles are
-    smaller than a few pixels that per-polygon cost dominates, so their corners and centroids
-    are splatted into the grid instead and the mask is closed morphologically (3 x 3).
+
+def _region_weights(tri_px: np.ndarray, tri_w: np.ndarray, shape: tuple[int, int]) -> np.ndarray:
+    """(h, w) uint8 image of the (k, 3, 2) pixel triangles painted with their weights (k,)
+    in [0, 1] (x 255), in :data:`WEIGHT_LEVELS` levels, higher weights drawn last.
+
+    Triangles are rasterised with ``cv2.fillPoly``; for dense meshes whose triangles are smaller
+    than a few pixels that per-polygon cost dominates, so their corners and centroids are
+    splatted into the grid instead (the largest weight wins) and the gaps closed (3 x 3).
     """
     import cv2
 
     h, w = shape
+    out = np.zeros((h, w), np.uint8)
+    q = np.round(np.clip(tri_w, 0.0, 1.0) * WEIGHT_LEVELS).astype(np.intp)
+    value = np.round(255.0 * np.arange(WEIGHT_LEVELS + 1) / WEIGHT_LEVELS).astype(np.uint8)
     a, b, c = tri_px[:, 0], tri_px[:, 1], tri_px[:, 2]
     area = 0.5 * np.abs((b[:, 0] - a[:, 0]) * (c[:, 1] - a[:, 1])
                         - (b[:, 1] - a[:, 1]) * (c[:, 0] - a[:, 0]))
-    mask = np.zeros((h, w), np.uint8)
     if len(tri_px) > 2000 and float(area.mean()) < SPLAT_AREA_PX2:
         pts = np.concatenate([tri_px.reshape(-1, 2), tri_px.mean(axis=1)])
+        val = np.concatenate([np.repeat(value[q], 3), value[q]])
         ij = np.round(pts).astype(np.intp)
         ok = (ij[:, 0] >= 0) & (ij[:, 0] < w) & (ij[:, 1] >= 0) & (ij[:, 1] < h)
-        mask[ij[ok, 1], ij[ok, 0]] = 255
+        np.maximum.at(out, (ij[ok, 1], ij[ok, 0]), val[ok])
         kernel = np.ones((3, 3), np.uint8)
-        return cv2.morphologyEx(cv2.dilate(mask, kernel), cv2.MORPH_ERODE, kernel)
+        return cv2.erode(cv2.dilate(out, kernel), kernel)
     shift = 2
     pts = np.round(tri_px * (1 << shift)).astype(np.int32)
-    cv2.fillPoly(mask, pts.reshape(-1, 3, 2), 255, lineType=cv2.LINE_8, shift=shift)
-    return mask
+    for level in range(1, WEIGHT_LEVELS + 1):
+        sel = q == level
+        if sel.any():
+            cv2.fillPoly(out, pts[sel].reshape(-1, 3, 2), int(value[level]),
+                         lineType=cv2.LINE_8, shift=shift)
+    return out
 
 
 def _smoothstep(x: np.ndarray, lo: float, hi: float) -> np.ndarray:
@@ -323,9 +336,12 @@ def build_texture(
 
     if filled_faces is None:
         filled_faces = ~blocked[f].any(axis=1)
-    tri = f[np.asarray(filled_faces, bool) & photo_v[f].all(axis=1)]
+    w_face = weight[f]
+    keep = np.asarray(filled_faces, bool) & (w_face.max(axis=1) > 0.0)
+    tri, tri_w = f[keep], w_face[keep].mean(axis=1)
     if len(tri):
-        # the photo region: rasterise the photo-only triangles, feather, blend inside its box
+        # the photo's weight over the image: each triangle painted with its mean vertex weight,
+        # then smoothed, so the photo fades out where the mesh's photo weight does
         tri_px = proj[tri] + margin
         sigma = max(float(FEATHER_PX), FEATHER_FRACTION * radius)
         pad = int(np.ceil(3 * sigma)) + 2
@@ -334,13 +350,9 @@ def build_texture(
         x1 = int(min(np.ceil(tri_px[..., 0].max()) + pad + 1, margin + w))
         y1 = int(min(np.ceil(tri_px[..., 1].max()) + pad + 1, margin + h))
         if x1 > x0 and y1 > y0:
-            mask = _region_mask(tri_px - [x0, y0], (y1 - y0, x1 - x0))
-            # blur, then keep the inner half: the staircase of triangle edges becomes a smooth
-            # curve and the photo fades out just inside it (nothing outside the region leaks in)
-            blur = cv2.GaussianBlur(mask.astype(np.float32) * np.float32(1.0 / 255.0), (0, 0),
-                                    sigma / 2.0)
-            alpha = np.clip(2.0 * blur - 1.0, 0.0, 1.0).astype(np.float32)
-            alpha = alpha * alpha * (np.float32(3.0) - np.float32(2.0) * alpha)
+            levels = _region_weights(tri_px - [x0, y0], tri_w, (y1 - y0, x1 - x0))
+            alpha = cv2.GaussianBlur(levels.astype(np.float32) * np.float32(1.0 / 255.0),
+                                     (0, 0), sigma)
             crop = photo[y0 - margin : y1 - margin, x0 - margin : x1 - margin]
             fill = image[y0:y1, x0:x1]
             image[y0:y1, x0:x1] = cv2.blendLinear(

@@ -160,6 +160,20 @@ def accuracy(head: HeadModel, photos: list[dict], *, quick: bool) -> dict:
           "(NME % of outer eye distance, held-out annotated FPs)",
           ["photo", "group", "(a) calibration", "(c) default"], rows)
 
+    per_fp: dict[str, list[float]] = {}
+    for item in photos:
+        if item["group"] != "frontal":
+            continue
+        pts = item["points"]
+        eye = float(np.linalg.norm(pts["3.7"] - pts["3.12"]))
+        a = run(head, item, controls=controls)
+        for fp in held_out_fps(head, pts, controls):
+            err = 100.0 * float(np.linalg.norm(a.feature_points_projected[fp] - pts[fp])) / eye
+            per_fp.setdefault(fp, []).append(err)
+    ranked = sorted(per_fp, key=lambda k: -np.mean(per_fp[k]))
+    table("(c) per held-out feature point, default, mean over the frontal photos (NME %)",
+          ["fp", "NME %"], [[fp, float(np.mean(per_fp[fp]))] for fp in ranked])
+
     funcs = [DEFAULT_RBF] if quick else list(RBF_FUNCTIONS)
     grid = {}
     rows = []

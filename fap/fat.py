@@ -48,8 +48,22 @@ rotating the current positions; within a group the listed rotations are applied 
 (``R = R_last @ ... @ R_first``). Head rotation (FAPs 48-50) comes last and rotates every
 vertex, eyes and teeth included.
 
+The unidirectional FAPs (3, 14, 41, 42, 47) are defined for values >= 0 only; negative values
+count as 0.
+
 FAPs 1 and 2 (viseme, expression) are not in the table: they are tables of low-level FAP
-targets, expanded into low-level values by :func:`stream_values` before :func:`deform`.
+targets (``fap/data/viseme_targets.json``, ``fap/data/expression_targets.json``), expanded
+into low-level values by :func:`stream_values` / :func:`low_level_values` before deforming,
+with the normative blends (viseme ``v1 b/63 + v2 (1 - b/63)``, expression
+``e1 i1/63 + e2 i2/63``); like all FaceDefTables entries they add to the low-level FAPs.
+
+Computation: :class:`HeadDeformer` binds a table to one head (neutral vertices, FAPU, pivots).
+The mesh entries form one sparse matrix (3n x sum of intervals); a frame's coefficient vector
+holds, per interval, the clipped amount of the FAP value times the head's FAPU, so the summed
+displacements of a batch are one sparse product. Rotations are batched 3 x 3 products.
+Frames go in chunks of :data:`CHUNK_FRAMES`; pass ``out=`` to avoid allocating. :func:`deform`
+is the one-shot form. Use :attr:`FaceAnimationTable.supported_faps` and
+:attr:`FaceAnimationTable.unsupported_faps` (FAP -> reason) to report what a head can do.
 
 File format (``fat.json``, written by :func:`write_fat`, read by :func:`read_fat`)::
 
@@ -368,6 +382,10 @@ def _unit_vector(fapu: FAPU, names: tuple[str, ...]) -> np.ndarray:
     return np.array([cache[n] for n in names], dtype=np.float64)
 
 
+def _skew(a: np.ndarray) -> np.ndarray:
+    return np.array([[0.0, -a[2], a[1]], [a[2], 0.0, -a[0]], [-a[1], a[0], 0.0]])
+
+
 def rotation_matrices(axis: np.ndarray, angles: np.ndarray) -> np.ndarray:
     """(f, 3, 3) float64 rotation matrices about unit ``axis`` (3,) by ``angles`` (f,) radians."""
     a = np.asarray(axis, dtype=np.float64)
@@ -443,6 +461,13 @@ def effective_angle_per_unit(
     return sign * 0.5 * (lo + hi) / target
 
 
+def _span(index: np.ndarray) -> slice | None:
+    """``index`` as a slice when it is a run of consecutive vertex numbers, else None."""
+    if index.size and np.array_equal(index, np.arange(index[0], index[0] + index.size)):
+        return slice(int(index[0]), int(index[0]) + index.size)
+    return None
+
+
 @dataclass(frozen=True, eq=False)
 class _Group:
     name: str
@@ -451,6 +476,11 @@ class _Group:
     weights: np.ndarray  # (m,)
     rigid: bool
     whole: bool
+    span: slice | None  # a rigid group of consecutive vertices (an eyeball part)
+    weights3: np.ndarray  # (3m,) the weights repeated per coordinate
+    skew: np.ndarray  # (r, 3, 3) cross-product matrices of the axes
+    skew2: np.ndarray  # (r, 3, 3) their squares
+    eye3: np.ndarray  # (1, 3, 3) identity
     columns: np.ndarray  # (r,) FAP columns (0-based) of the rotations, first applied first
     axes: np.ndarray  # (r, 3)
     rates: np.ndarray  # (r,) radians per FAP value (FAPU folded in)
@@ -492,6 +522,7 @@ class HeadDeformer:
                 members[t.group] = []
             members[t.group].append(t)
         self._members = [members[g] for g in order]
+        self._member_cols = [[t.fap - 1 for t in m] for m in self._members]
         self._bound: dict[str, _Group] = {}
         self._unidirectional = np.array([bool(f.fapu) and not f.bidirectional for f in FAPS])
 
@@ -507,6 +538,7 @@ class HeadDeformer:
             rates.append(unit * effective_angle_per_unit(t, self.neutral, self.fapu, self._pivots))
             glides.append(_glide_mm(t, self.fapu))
         n = self.table.n_vertices
+        skews = np.array([_skew(t.axis) for t in entries])
         whole = first.coord_index.size == n and np.array_equal(first.coord_index, np.arange(n))
         group = _Group(
             name=first.group,
@@ -515,6 +547,11 @@ class HeadDeformer:
             weights=first.weights,
             rigid=bool(np.all(first.weights == 1)),
             whole=bool(whole and np.all(first.weights == 1)),
+            span=_span(first.coord_index) if np.all(first.weights == 1) else None,
+            weights3=np.repeat(first.weights, 3),
+            skew=skews,
+            skew2=skews @ skews,
+            eye3=np.eye(3)[None],
             columns=np.array([t.fap - 1 for t in entries], dtype=np.int64),
             axes=np.array([t.axis for t in entries]),
             rates=np.array(rates, dtype=np.float64),
@@ -542,14 +579,25 @@ class HeadDeformer:
         elif out.shape != (f, n, 3) or out.dtype != np.float64 or not out.flags.c_contiguous:
             raise ValueError(f"out must be a C-contiguous float64 array of shape {(f, n, 3)}")
         vals = np.where(self._unidirectional & (vals < 0), 0.0, vals)
+        scratch = None
         for start in range(0, f, CHUNK_FRAMES):
             chunk = vals[start:start + CHUNK_FRAMES]
             block = out[start:start + CHUNK_FRAMES]
-            self._translate_into(chunk, block)
-            for entries in self._members:
-                cols = [t.fap - 1 for t in entries]
-                if np.any(chunk[:, cols]):
-                    self._apply(block, self._group(entries), chunk)
+            active = [self._group(e) for e, cols in zip(self._members, self._member_cols,
+                                                          strict=True) if np.any(chunk[:, cols])]
+            last = active[-1] if active and active[-1].whole else None
+            if last is not None:  # build the frame in a scratch buffer, rotate into ``block``
+                if scratch is None:
+                    scratch = np.empty((min(f, CHUNK_FRAMES), n, 3))
+                work = scratch[: block.shape[0]]
+                active = active[:-1]
+            else:
+                work = block
+            self._translate_into(chunk, work)
+            for group in active:
+                self._apply(work, group, chunk)
+            if last is not None:
+                self._apply(work, last, chunk, dest=block)
         return out[0] if single else out
 
     def translate(self, vals: np.ndarray) -> np.ndarray:
@@ -573,30 +621,49 @@ class HeadDeformer:
         flat[:, comp.rows] += (comp.touched @ coeff.T).T
 
     @staticmethod
-    def _apply(out: np.ndarray, group: _Group, vals: np.ndarray) -> None:
+    def _apply(work: np.ndarray, group: _Group, vals: np.ndarray,
+               dest: np.ndarray | None = None) -> None:
+        """Rotate ``group`` of ``work`` (f, n, 3) in place, or (whole groups) into ``dest``."""
+        f = vals.shape[0]
         angles = vals[:, group.columns] * group.rates  # (f, r)
-        rot = None
+        rot_t = None  # transposed rotation R^T = R_first^T @ ... @ R_last^T
+        sin = np.sin(angles)
+        vers = 1.0 - np.cos(angles)
         for j in range(group.columns.size):
-            r = rotation_matrices(group.axes[j], angles[:, j])
-            rot = r if rot is None else r @ rot
-        rot_t = np.ascontiguousarray(rot.transpose(0, 2, 1))
+            # Rodrigues: R^T = I - sin K + (1 - cos) K^2 (K skew, K^2 symmetric)
+            r_t = group.eye3 - sin[:, j, None, None] * group.skew[j] \
+                + vers[:, j, None, None] * group.skew2[j]
+            rot_t = r_t if rot_t is None else rot_t @ r_t
         shift = angles @ group.glides  # (f, 3)
         c = group.centre
-        if group.whole:
-            out -= c
-            np.matmul(out, rot_t, out=out)
-            out += (c + shift)[:, None, :]
+        # p' = R (p - c) + c + shift = p R^T + (c - c R^T + shift)
+        offset = c - c @ rot_t + shift  # (f, 3)
+        if group.whole or group.span is not None:
+            view = work if group.whole else work[:, group.span]
+            target = view if dest is None else dest
+            m = view.shape[1]
+            if dest is None:
+                moved = np.matmul(view, rot_t)
+            else:
+                moved = np.matmul(view, rot_t, out=target)
+            flat = moved.reshape(f, 3 * m)
+            flat += np.tile(offset, (1, m))  # a flat add: much faster than a (f, 1, 3) broadcast
+            if dest is None:
+                view[...] = moved
             return
-        rel = out[:, group.index] - c  # (f, m, 3)
+        idx = group.index
+        m = idx.size
+        rel = work[:, idx]  # (f, m, 3)
         moved = np.matmul(rel, rot_t)
-        moved += shift[:, None, :]
+        flat = moved.reshape(f, 3 * m)
+        flat += np.tile(offset, (1, m))
         if group.rigid:
-            moved += c
-            out[:, group.index] = moved
+            work[:, idx] = moved
         else:
             moved -= rel
-            moved *= group.weights[None, :, None]
-            out[:, group.index] += moved
+            flat *= group.weights3
+            moved += rel
+            work[:, idx] = moved
 
 
 def deform(
