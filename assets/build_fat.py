@@ -43,7 +43,6 @@ fall-off, raised cosine as Xface, with FaceDefMesh intervals where a path is not
 from __future__ import annotations
 
 import argparse
-import functools
 import sys
 from pathlib import Path
 
@@ -56,7 +55,6 @@ from mpeg4face.fap.fat import (
     TransformEntry,
     dumps_fat,
     effective_angle_per_unit,
-    read_fat,
     write_fat,
 )
 from mpeg4face.fap.standard import FAPS
@@ -86,12 +84,6 @@ LID_FOLD = 0.35
 def fat_path() -> Path:
     """Path of the committed ``fat.json`` of the generic head."""
     return generic_head_dir() / FAT_NAME
-
-
-@functools.lru_cache(maxsize=1)
-def load_generic_fat() -> FaceAnimationTable:
-    """The committed FAT of the generic head (cached; the table is immutable)."""
-    return read_fat(fat_path())
 
 
 # --------------------------------------------------------------------------------------------

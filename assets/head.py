@@ -778,6 +778,22 @@ def load_generic_head() -> HeadModel:
     return load_head_obj(d / "head.obj", annotations=d / "feature_points.json")
 
 
+#: File name of the generic head's Face Animation Table (written by ``assets/build_fat.py``).
+FAT_NAME = "fat.json"
+
+
+@functools.lru_cache(maxsize=1)
+def load_generic_fat():  # -> mpeg4face.fap.fat.FaceAnimationTable
+    """The shipped Face Animation Table of the generic head (cached; immutable).
+
+    Adapted heads keep the generic vertex indexing, so this table drives them too, scaled by
+    each head's own FAPU.
+    """
+    from mpeg4face.fap.fat import read_fat
+
+    return read_fat(generic_head_dir() / FAT_NAME)
+
+
 __all__: Sequence[str] = (
     "HeadModel",
     "HeadPart",
@@ -785,6 +801,7 @@ __all__: Sequence[str] = (
     "POSITION_QUANTUM_MM",
     "generic_head_dir",
     "glb_bytes",
+    "load_generic_fat",
     "load_generic_head",
     "load_head_obj",
     "obj_text",

@@ -27,10 +27,10 @@ def register(sub: argparse._SubParsersAction) -> None:
     parser.set_defaults(func=run)
 
 
-def head_report(head) -> dict:
-    """The report dictionary of ``head info`` for a :class:`HeadModel`."""
+def head_report(head, table=None) -> dict:
+    """The report dictionary of ``head info`` for a :class:`HeadModel` and its FAT."""
     fapu = head.fapu()
-    return {
+    report = {
         "name": head.name,
         "parts": [
             {"name": p.name, "vertices": p.vertex_count, "faces": p.face_count,
@@ -45,6 +45,23 @@ def head_report(head) -> dict:
         "calibration_ear_points": list(head.calibration_ear_points),
         "fapu_mm": {k: round(v, 3) for k, v in fapu.as_dict().items()},
     }
+    if table is not None:
+        report["faps"] = {
+            "supported": list(table.supported_faps),
+            "unsupported": {str(k): v for k, v in sorted(table.unsupported_faps.items())},
+        }
+    return report
+
+
+def _ranges(numbers: list[int]) -> str:
+    """``[3, 4, 5, 7]`` -> ``"3-5, 7"``."""
+    out: list[str] = []
+    for n in numbers:
+        if out and out[-1][1] == n - 1:
+            out[-1] = (out[-1][0], n)
+        else:
+            out.append((n, n))
+    return ", ".join(f"{a}-{b}" if a != b else f"{a}" for a, b in out)
 
 
 def _text(report: dict) -> str:
@@ -62,12 +79,19 @@ def _text(report: dict) -> str:
     lines += ["", "neutral FAPU distances (mm):"]
     for k, v in report["fapu_mm"].items():
         lines.append(f"  {k:<7}{v:8.2f}")
+    if "faps" in report:
+        faps = report["faps"]
+        lines += ["", f"FAPs driven by the FAT ({len(faps['supported'])}): "
+                  + _ranges(faps["supported"])]
+        lines.append("unsupported FAPs:")
+        for number, reason in faps["unsupported"].items():
+            lines.append(f"  {number:>3}  {reason}")
     return "\n".join(lines)
 
 
 def run(args: argparse.Namespace) -> int:
-    from mpeg4face.assets.head import load_generic_head, load_head_obj
+    from mpeg4face.assets.head import load_generic_fat, load_generic_head, load_head_obj
 
     head = load_generic_head() if args.obj is None else load_head_obj(args.obj)
-    emit(head_report(head), args, _text)
+    emit(head_report(head, load_generic_fat()), args, _text)
     return 0

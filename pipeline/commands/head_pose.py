@@ -171,8 +171,7 @@ def pose_images(specs: list[PoseSpec], *, size: int, views) -> list[tuple[str, n
     One camera frames the neutral and every posed head in every view, so the images of one
     call share framing and lighting and can be compared pixel by pixel.
     """
-    from mpeg4face.assets.build_fat import load_generic_fat
-    from mpeg4face.assets.head import load_generic_head
+    from mpeg4face.assets.head import load_generic_fat, load_generic_head
     from mpeg4face.fap.fat import HeadDeformer
     from mpeg4face.render.offscreen import HeadRenderer
     from mpeg4face.render.views import frame_views, head_pivot
