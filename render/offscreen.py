@@ -742,7 +742,8 @@ def _rgba01(color: Sequence[float] | None) -> np.ndarray:
 
 
 def _part_material(pyrender: Any, color: Sequence[float] | None, *, texture: Any = None,
-                   double_sided: bool = False, roughness: float = 0.75, lit: bool = True) -> Any:
+                   double_sided: bool = False, roughness: float = 0.75, lit: bool = True,
+                   blend: bool = False) -> Any:
     """A dielectric material whose colour approximates the sRGB ``color``.
 
     pyrender's lit shader applies a 1/2.2 gamma to its output, so for lit rendering the base
@@ -759,7 +760,7 @@ def _part_material(pyrender: Any, color: Sequence[float] | None, *, texture: Any
     return pyrender.MetallicRoughnessMaterial(
         baseColorFactor=base, metallicFactor=0.0, roughnessFactor=roughness,
         baseColorTexture=texture, doubleSided=double_sided,
-        alphaMode="BLEND" if rgba[3] < 1.0 else "OPAQUE")
+        alphaMode="BLEND" if blend or rgba[3] < 1.0 else "OPAQUE")
 
 
 # --------------------------------------------------------------------------------------------
@@ -791,16 +792,34 @@ DOUBLE_SIDED_PARTS = ("mouth", "cavity", "teeth", "tongue")
 UPDATE_METHODS = ("buffer", "rebuild")
 
 
+@dataclasses.dataclass(eq=False)
+class _DrawGroup:
+    """Parts drawn with one pyrender primitive (one draw call): same material."""
+
+    name: str
+    index: np.ndarray          # (k,) global vertex indices
+    faces: np.ndarray          # (f, 3) uint32 indices into ``index``
+    normals: VertexNormals
+    material: Any
+    uv: np.ndarray | None      # (k, 2) float32
+    colors: np.ndarray | None  # (k, 4) float32, linear for the lit shader
+    interleaved: np.ndarray | None = None
+    primitive: Any = None
+
+
 class HeadRenderer:
     """A multi-part head uploaded once and animated per frame.
 
-    Each part (skin, eyes, teeth, mouth cavity, ...) becomes one pyrender primitive with its
-    own material (colour, or the texture on the textured parts) inside one mesh node. Per frame:
+    The parts (skin, eyes, teeth, mouth cavity, ...) are drawn in as few draw calls as their
+    materials allow: untextured parts get their colour per vertex (the head's vertex colours,
+    else each part's colour), so all the back-face-culled untextured parts share one primitive,
+    the double-sided ones (mouth cavity, teeth) a second, and the textured skin a third. (Each
+    extra draw call costs ~4 ms per frame on OSMesa.) Per frame:
 
     - :meth:`set_vertices` takes all parts' ``(n, 3)`` vertex positions, recomputes smooth
       normals (sparse incidence matrix, UV seams welded) and, method ``"buffer"`` (default),
       writes positions + normals into the existing interleaved vertex buffers with
-      ``glBufferSubData`` — nothing is re-created, the texture stays on the GPU. Method
+      ``glBufferSubData`` - nothing is re-created, the texture stays on the GPU. Method
       ``"rebuild"`` makes new primitives (sharing the materials) instead; it exists to compare.
     - :meth:`set_pose` sets the head's (4, 4) model matrix (rigid head motion).
     - :meth:`render` draws a frame with the current camera.
@@ -841,16 +860,12 @@ class HeadRenderer:
             parts = (Part("skin", 0, len(v), 0, len(f)),)
         self.parts = tuple(parts)
         self._check_parts(f)
-        self._owns_renderer = renderer is None
-        self.renderer = renderer or OffscreenRenderer(width=width, height=height,
-                                                      backend=backend, msaa=msaa)
         self.lit = bool(lit)
-        pyrender = self.renderer.pyrender
         if textured_parts is None:
             names = [p.name for p in self.parts]
             textured_parts = ("skin",) if "skin" in names else tuple(names)
         textured = set(textured_parts) if (texture is not None and uv is not None) else set()
-        tex = None
+        image = None
         if textured:
             image = np.asarray(texture)
             if image.dtype != np.uint8 or image.ndim != 3 or image.shape[2] not in (3, 4):
@@ -859,57 +874,26 @@ class HeadRenderer:
             uv = np.asarray(uv, dtype=np.float64).reshape(-1, 2)
             if len(uv) != len(v):
                 raise ValueError(f"uv has {len(uv)} rows for {len(v)} vertices")
-            # GL_LINEAR, GL_LINEAR_MIPMAP_LINEAR, GL_CLAMP_TO_EDGE (no wrap-around at the borders)
-            sampler = pyrender.Sampler(magFilter=0x2601, minFilter=0x2703, wrapS=0x812F,
-                                       wrapT=0x812F)
-            tex = pyrender.Texture(source=image, source_channels="RGB" if image.shape[2] == 3
-                                   else "RGBA", sampler=sampler)
-        self._uv = uv
-        colors = None
-        if vertex_colors is not None:
-            vc = np.asarray(vertex_colors)
-            if vc.ndim != 2 or len(vc) != len(v) or vc.shape[1] not in (3, 4):
-                raise ValueError(f"vertex_colors must be ({len(v)}, 3|4), got {vc.shape}")
-            vc = vc / 255.0 if np.issubdtype(vc.dtype, np.integer) else vc.astype(np.float64)
-            if vc.shape[1] == 3:
-                vc = np.c_[vc, np.ones(len(vc))]
-            rgb = _srgb_to_linear(vc[:, :3]) if self.lit else vc[:, :3]  # see _part_material
-            colors = np.c_[rgb, vc[:, 3]].astype(np.float32)
-        self._colors = colors
-        self._materials = []
-        self._faces_local = []
-        self._normals = []
-        self._textured = []
-        for part in self.parts:
-            pf = f[part.face_start:part.face_stop] - part.vertex_start
-            self._faces_local.append(pf.astype(np.uint32))
-            pv = v[part.vertex_start:part.vertex_stop]
-            self._normals.append(VertexNormals(pf, len(pv), weld=pv))
-            is_textured = part.name in textured
-            self._textured.append(is_textured)
-            color = getattr(part, "color", None)
-            if colors is not None and not is_textured:
-                color = (1.0, 1.0, 1.0, float(colors[part.vertex_start:part.vertex_stop, 3].min(
-                    initial=1.0)))  # the vertex colours carry the colour
-            self._materials.append(_part_material(
-                pyrender, color, texture=tex if is_textured else None, lit=self.lit,
-                double_sided=any(word in part.name for word in DOUBLE_SIDED_PARTS)))
+        colors = self._vertex_colors(vertex_colors, len(v))
+        self._owns_renderer = renderer is None
+        self.renderer = renderer or OffscreenRenderer(width=width, height=height,
+                                                      backend=backend, msaa=msaa)
+        self._groups = self._make_groups(v, f, uv, image, textured, colors)
         if camera is None:
             camera = frame_points(v, aspect=self.renderer.width / self.renderer.height)
         self.camera = camera
         self.lighting = lighting
         self._scene = self.renderer.make_scene(camera, lighting=lighting)
-        self._camera_node = self._scene.main_camera_node
         self._pose = np.eye(4)
         self._node = None
-        self._primitives: list[Any] = []
         self._vertices = v.copy()
         self._build_primitives(v)
         self._closed = False
 
     @classmethod
     def from_head(cls, head: Any, **options: Any) -> HeadRenderer:
-        """A renderer for a ``HeadModel``-like object (vertices, faces, parts, uv, texture)."""
+        """A renderer for a ``HeadModel``-like object (vertices, faces, parts, uv, texture,
+        vertex_colors)."""
         return cls(head.vertices, head.faces, parts=getattr(head, "parts", None),
                    uv=getattr(head, "uv", None), texture=getattr(head, "texture", None),
                    vertex_colors=getattr(head, "vertex_colors", None), **options)
@@ -923,6 +907,60 @@ class HeadRenderer:
             if len(pf) and (pf.min() < part.vertex_start or pf.max() >= part.vertex_stop):
                 raise ValueError(f"part {part.name!r}: its faces use vertices outside "
                                  f"{part.vertex_start}:{part.vertex_stop}")
+
+    def _vertex_colors(self, vertex_colors: np.ndarray | None, n: int) -> np.ndarray:
+        """(n, 4) float32 colours for the colour multiplier: the given vertex colours, else the
+        part colours; linear for the lit shader, sRGB for the flat one (see _part_material)."""
+        if vertex_colors is not None:
+            vc = np.asarray(vertex_colors)
+            if vc.ndim != 2 or len(vc) != n or vc.shape[1] not in (3, 4):
+                raise ValueError(f"vertex_colors must be ({n}, 3|4), got {vc.shape}")
+            vc = vc / 255.0 if np.issubdtype(vc.dtype, np.integer) else vc.astype(np.float64)
+            if vc.shape[1] == 3:
+                vc = np.c_[vc, np.ones(len(vc))]
+        else:
+            vc = np.tile(_rgba01(None), (n, 1))
+            for part in self.parts:
+                vc[part.vertex_start:part.vertex_stop] = _rgba01(getattr(part, "color", None))
+        rgb = _srgb_to_linear(vc[:, :3]) if self.lit else vc[:, :3]
+        return np.c_[rgb, vc[:, 3]].astype(np.float32)
+
+    def _make_groups(self, v: np.ndarray, f: np.ndarray, uv: np.ndarray | None,
+                     image: np.ndarray | None, textured: set[str],
+                     colors: np.ndarray) -> list[_DrawGroup]:
+        pyrender = self.renderer.pyrender
+        texture = None
+        if image is not None:
+            # GL_LINEAR, GL_LINEAR_MIPMAP_LINEAR, GL_CLAMP_TO_EDGE (no wrap-around at the borders)
+            sampler = pyrender.Sampler(magFilter=0x2601, minFilter=0x2703, wrapS=0x812F,
+                                       wrapT=0x812F)
+            texture = pyrender.Texture(source=image, sampler=sampler,
+                                       source_channels="RGB" if image.shape[2] == 3 else "RGBA")
+        keyed: dict[tuple[bool, bool, bool], list[Any]] = {}
+        for part in self.parts:
+            if part.vertex_stop == part.vertex_start or part.face_stop == part.face_start:
+                continue
+            alpha = colors[part.vertex_start:part.vertex_stop, 3]
+            key = (part.name in textured,
+                   any(word in part.name for word in DOUBLE_SIDED_PARTS),
+                   bool((alpha < 1.0).any()))
+            keyed.setdefault(key, []).append(part)
+        groups = []
+        for (is_textured, double_sided, transparent), members in keyed.items():
+            index = np.concatenate([np.arange(p.vertex_start, p.vertex_stop) for p in members])
+            local = np.full(self.n_vertices, -1, dtype=np.int64)
+            local[index] = np.arange(len(index))
+            gf = local[np.concatenate([f[p.face_start:p.face_stop] for p in members])]
+            material = _part_material(  # white: the texture or the vertex colours colour it
+                pyrender, (1.0, 1.0, 1.0, 1.0), texture=texture if is_textured else None,
+                lit=self.lit, double_sided=double_sided, blend=transparent)
+            groups.append(_DrawGroup(
+                name="+".join(p.name for p in members), index=index,
+                faces=gf.astype(np.uint32), normals=VertexNormals(gf, len(index), weld=v[index]),
+                material=material,
+                uv=np.asarray(uv[index], dtype=np.float32) if is_textured else None,
+                colors=None if is_textured else colors[index]))
+        return groups
 
     # -- context management --------------------------------------------------------------
     def __enter__(self) -> HeadRenderer:
@@ -948,34 +986,26 @@ class HeadRenderer:
         """(n, 3) float64 current vertex positions (a copy)."""
         return self._vertices.copy()
 
-    def _part_arrays(self, v: np.ndarray, i: int) -> tuple[np.ndarray, np.ndarray]:
-        part = self.parts[i]
-        pv = np.ascontiguousarray(v[part.vertex_start:part.vertex_stop], dtype=np.float32)
-        return pv, self._normals[i](pv)
+    @property
+    def draw_groups(self) -> tuple[str, ...]:
+        """The parts drawn together, one name per draw call ("skin+eye_l+...")."""
+        return tuple(g.name for g in self._groups)
 
     def _build_primitives(self, v: np.ndarray) -> None:
         pyrender = self.renderer.pyrender
-        primitives = []
-        self._interleaved = []
-        for i, part in enumerate(self.parts):
-            pv, pn = self._part_arrays(v, i)
-            uv = colors = None
-            if self._textured[i]:
-                uv = np.asarray(self._uv[part.vertex_start:part.vertex_stop], dtype=np.float32)
-            elif self._colors is not None:
-                colors = self._colors[part.vertex_start:part.vertex_stop]
-            primitives.append(pyrender.Primitive(
-                positions=pv, normals=pn, texcoord_0=uv, color_0=colors,
-                indices=self._faces_local[i], material=self._materials[i],
-                mode=pyrender.GLTF.TRIANGLES))
+        for g in self._groups:
+            pv = np.ascontiguousarray(v[g.index], dtype=np.float32)
+            pn = g.normals(pv)
+            g.primitive = pyrender.Primitive(
+                positions=pv, normals=pn, texcoord_0=g.uv, color_0=g.colors, indices=g.faces,
+                material=g.material, mode=pyrender.GLTF.TRIANGLES)
             # pyrender's vertex buffer layout: position, normal, texcoord_0, color_0
-            columns = [pv, pn] + [a for a in (uv, colors) if a is not None]
-            self._interleaved.append(np.ascontiguousarray(np.hstack(columns), dtype=np.float32))
+            columns = [pv, pn] + [a for a in (g.uv, g.colors) if a is not None]
+            g.interleaved = np.ascontiguousarray(np.hstack(columns), dtype=np.float32)
         if self._node is not None:
             self._scene.remove_node(self._node)
-        self._primitives = primitives
-        self._node = self._scene.add(pyrender.Mesh(primitives=primitives, name="head"),
-                                     pose=self._pose, name="head")
+        mesh = pyrender.Mesh(primitives=[g.primitive for g in self._groups], name="head")
+        self._node = self._scene.add(mesh, pose=self._pose, name="head")
 
     def set_vertices(self, vertices: np.ndarray, *, method: str = "buffer") -> None:
         """Replace all vertex positions (same count and order) and recompute the normals.
@@ -997,11 +1027,13 @@ class HeadRenderer:
         from OpenGL import GL
 
         current = False
-        for i, prim in enumerate(self._primitives):
-            pv, pn = self._part_arrays(v, i)
-            block = self._interleaved[i]
+        for g in self._groups:
+            pv = np.ascontiguousarray(v[g.index], dtype=np.float32)
+            pn = g.normals(pv)
+            block = g.interleaved
             block[:, 0:3] = pv
             block[:, 3:6] = pn
+            prim = g.primitive
             if prim._in_context():
                 if not current:
                     self.renderer.make_current()
