@@ -22,10 +22,12 @@ pivots.
 
 The support radius is a fraction of the largest distance between two vertices of the head
 (paper §5: 0.1 to 0.25). That distance is computed from the convex hull once per vertex array
-and cached. ``bench/bench_adapt.py`` measures the accuracy of every function and radius: for
-every function but phi(0,0) the held-out error grows with the radius over the paper's range, the
-default phi(2,1) at 0.10 (29 mm on the generic head) is within 0.1 % of the best pair of all,
-and no function or radius folds a camera-facing triangle; hence :data:`DEFAULT_RADIUS` = 0.10.
+and cached. ``bench/bench_adapt.py`` measures the accuracy of every function and radius: all
+functions and radii lie within 0.45 % of each other (phi(2,1): 4.52 % at 0.10, 4.44 % at 0.15,
+4.49 % at 0.20, 4.56 % at 0.25 on the five frontal photos) and none folds a camera-facing
+triangle. Leave-one-photo-out, picking phi(2,1)'s radius on four photos and scoring the fifth
+gives 4.55 %, no better than keeping 0.10 (4.52 %), so the small gain at 0.15 is not
+significant on this data; hence :data:`DEFAULT_RADIUS` = 0.10 (29 mm on the generic head).
 """
 
 from __future__ import annotations

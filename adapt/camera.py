@@ -29,11 +29,10 @@ Calibration (:func:`calibrate_camera`), in the paper's order:
    (3.7, 3.12), applied about the nose tip (the nose tip stays where it was marked).
 
 Why D = 600 mm (measured, ``bench/bench_adapt.py``): with the default RBF the held-out landmark
-error on the five frontal annotated photos is lowest at 600 mm among 150, 300, 450, 600, 1000,
-2000 mm and orthographic (5.67 % of the eye distance; 450 and 1000 mm are within 0.06 %,
-300 mm is 0.4 % worse, 150 mm breaks down, orthographic is 0.3 % worse). 600 mm is also a usual
-distance for a head-and-shoulders photo, so the paper's "same distance" hypothesis is plausible
-there.
+error on the five frontal annotated photos is flat from 450 mm on (4.67 % at 450, 4.52 % at 600,
+4.44 % at 1000 and 2000 mm, 4.48 % orthographic, of the eye distance); 300 mm is 0.8 % worse and
+150 mm breaks down. Within that flat range 600 mm is a usual distance for a head-and-shoulders
+photo, so the paper's "same distance" hypothesis is plausible there.
 """
 
 from __future__ import annotations

@@ -230,9 +230,16 @@ ANCHORS: tuple[tuple[str, tuple[float, float, float]], ...] = (
     ("hairline_l", (20.0, 96.0, 70.0)),
     ("11.3", (44.0, 90.0, 57.0)),
     ("glabella_l", (9.0, 34.0, 88.0)),
-    ("4.1", (16.0, 26.0, 85.0)),
+    # the brow runs from 4.1 (about 4 mm medial of the endocanthion) to 4.5 (about 10 mm
+    # lateral of the exocanthion): 42 mm, as on real brows. 4.1 and 4.5 are points of the
+    # sculpted surface (so the shape points beside them keep the brow's form); the iBUG
+    # convention measured on the dlib set (22/23 at x = 12.3, 18/27 at x = 54.5 in this head's
+    # frame, 43 faces, none of them a bench photo) agrees.
+    ("brow_inner_l", (16.0, 26.0, 85.0)),
+    ("4.1", (12.5, 26.0, 85.58)),
     ("4.3", (32.0, 30.5, 82.5)),
-    ("4.5", (49.0, 24.0, 73.0)),
+    ("brow_outer_l", (49.0, 24.0, 73.0)),
+    ("4.5", (54.1, 23.1, 65.29)),
     ("temple_l", (66.0, 30.0, 42.0)),
     ("temple_high_l", (66.0, 58.0, 28.0)),
     # nose, left
@@ -242,7 +249,11 @@ ANCHORS: tuple[tuple[str, tuple[float, float, float]], ...] = (
     ("tip_side_l", (7.5, -23.0, 98.5)),
     ("ala_top_l", (14.5, -24.0, 88.0)),
     ("9.1", (17.0, -30.0, 78.0)),  # T alare
-    ("9.5", (8.5, -33.5, 88.0)),
+    ("nose_base_l", (8.5, -33.5, 88.0)),
+    # bottom left edge of the nose: where the nostril's lower rim meets the ala (alar base),
+    # 3 mm medial of and 1 mm below the alare 9.1, on the sculpted surface (iBUG 36 on the dlib
+    # set: x = 13.9, 4.9 mm above the subnasale)
+    ("9.5", (13.8, -31.0, 82.08)),
     ("nose_root_side_l", (12.0, 1.0, 80.0)),
     ("alar_crease_l", (21.5, -27.0, 74.5)),
     # cheeks
@@ -256,8 +267,10 @@ ANCHORS: tuple[tuple[str, tuple[float, float, float]], ...] = (
     ("orbit_lat_l", (53.0, 14.0, 56.0)),
     ("cheek_low_l", (44.0, -55.0, 57.0)),
     # chin and jaw
-    ("2.11", (17.0, -90.0, 73.0)),
-    ("chin_low_l", (18.0, -101.0, 55.0)),
+    # the chin corner 2.11 is on the chin's outline seen from the front, beside the menton
+    # (where contour landmarks such as iBUG 8/10 lie), not on the front of the chin boss
+    ("chin_front_l", (17.0, -90.0, 73.0)),
+    ("2.11", (18.0, -101.0, 55.0)),
     ("jaw_front_l", (34.0, -90.0, 46.0)),
     ("jaw_mid_l", (45.0, -77.0, 30.0)),
     ("2.13", (51.0, -60.0, 10.0)),  # T gonion
@@ -590,10 +603,17 @@ def build_skin() -> dict:
     lips = _lip_rows()
     pts.add_pair("8.3", lips["corner"])
     pts.add_pair("lip_band_corner_l", lips["corner_band"])
-    up_names = ["2.2", "lip_in_up_1", "lip_in_up_2", "2.6", "lip_in_up_4", "lip_in_up_5"]
-    lo_names = ["2.3", "lip_in_lo_1", "lip_in_lo_2", "2.8", "lip_in_lo_4", "lip_in_lo_5"]
-    ou_names = ["8.1", "8.10", "lip_out_up_2", "8.5", "lip_out_up_4", "lip_out_up_5"]
-    ol_names = ["8.2", "lip_out_lo_1", "lip_out_lo_2", "8.7", "lip_out_lo_4", "lip_out_lo_5"]
+    # inner lip contour: the corner 2.4 is where the inner contours of the closed lips part,
+    # one column (4 mm) medial of the commissure 8.3; its midpoints 2.6/2.8 sit a third of the
+    # way from the middle to the commissure (iBUG 61-68 on the dlib set of 43 faces: inner
+    # corner at 0.86, midpoints at 0.27 of the half mouth width). The outer midpoints 8.5 and
+    # 8.7 stay in the column of 2.6 because the FAT's lip nodes share one x for all four rows
+    # (iBUG 54 lies at 0.66 and 56-57 at 0.48 of the half width: columns 4 and 3 would cut the
+    # bench's held-out error by 0.5 % once the FAT takes each row's midpoint x).
+    up_names = ["2.2", "lip_in_up_1", "2.6", "lip_in_up_3", "lip_in_up_4", "2.4"]
+    lo_names = ["2.3", "lip_in_lo_1", "2.8", "lip_in_lo_3", "lip_in_lo_4", "lip_in_lo_5"]
+    ou_names = ["8.1", "8.10", "8.5", "lip_out_up_3", "lip_out_up_4", "lip_out_up_5"]
+    ol_names = ["8.2", "lip_out_lo_1", "8.7", "lip_out_lo_3", "lip_out_lo_4", "lip_out_lo_5"]
     def nm(s):
         return s if "." in s else s + "_l"
     for j in range(LIP_COLUMNS + 1):
@@ -1036,9 +1056,6 @@ def build_generic_head() -> HeadModel:
     for i, nmx in enumerate(skin["names"]):
         if nmx and nmx[0].isdigit():
             fps[nmx] = i
-    # the lip corners are shared by the inner and the outer lip contour
-    fps["2.4"] = fps["8.3"]
-    fps["2.5"] = fps["8.4"]
     fps["3.5"] = parts[1].vertex_start  # front pole of the left eyeball = pupil centre
     fps["3.6"] = parts[2].vertex_start
     # teeth: 9.10 upper incisor bottom middle, 9.11 lower incisor top middle (outer face)

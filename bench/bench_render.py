@@ -92,7 +92,7 @@ def _measure(cases: dict[str, Any], frames: int, rounds: int = 4, warmup: int = 
             for name in cases}
 
 
-def worker(backend: str, size: int, frames: int) -> list[dict[str, Any]]:
+def worker(backend: str, size: int, frames: int, rounds: int = 4) -> list[dict[str, Any]]:
     """All measurements for one backend (call in a fresh process)."""
     import trimesh
     from mpeg4face.render.offscreen import HeadRenderer, VertexNormals, _part_material
@@ -171,7 +171,7 @@ def worker(backend: str, size: int, frames: int) -> list[dict[str, Any]]:
             views_hr.render(depth=True)
 
         cases[f"{backend} view {view.name} +depth"] = draw_view
-    results = _measure(cases, frames)
+    results = _measure(cases, frames, rounds=rounds)
     for hr in (*renderers.values(), views_hr):
         hr.close()
     rows: list[dict[str, Any]] = []
@@ -186,17 +186,21 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--size", type=int, default=512)
     parser.add_argument("--frames", type=int, default=60)
     parser.add_argument("--backends", default="egl,osmesa")
+    parser.add_argument("--rounds", type=int, default=4,
+                        help="round-robin slices per case (1 = each case in one block)")
     parser.add_argument("--json", action="store_true", help="print the rows as JSON")
     parser.add_argument("--worker", help=argparse.SUPPRESS)
     args = parser.parse_args(argv)
     if args.worker:
-        sys.stdout.write(json.dumps(worker(args.worker, args.size, args.frames)) + "\n")
+        rows = worker(args.worker, args.size, args.frames, args.rounds)
+        sys.stdout.write(json.dumps(rows) + "\n")
         return 0
     rows: list[dict[str, Any]] = []
     for backend in args.backends.split(","):
         result = subprocess.run(
             [sys.executable, __file__, "--worker", backend, "--size", str(args.size),
-             "--frames", str(args.frames)], capture_output=True, text=True)
+             "--frames", str(args.frames), "--rounds", str(args.rounds)],
+            capture_output=True, text=True)
         if result.returncode != 0:
             last = (result.stderr.strip().splitlines() or ["?"])[-1]
             sys.stderr.write(f"{backend}: failed: {last}\n")

@@ -116,7 +116,8 @@ def render_head_view_set(head: Any, *, size: int = 512, views: Sequence[View] = 
     images, depths, poses, render_ms = {}, {}, {}, {}
     with HeadRenderer.from_head(head, camera=camera, width=size, height=size, backend=backend,
                                 msaa=msaa, lit=lit) as renderer:
-        renderer.render()  # uploads the buffers and compiles the shaders outside the timings
+        for _ in range(2):  # uploads the buffers and compiles the shaders outside the timings
+            renderer.render(depth=True)
         for view in views:
             pose = view.pose(pivot)
             renderer.set_pose(pose)

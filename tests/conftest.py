@@ -26,3 +26,18 @@ def shared_data(request: pytest.FixtureRequest) -> Path:
     if not path.is_dir():
         pytest.skip(f"shared data not found at {path} (pass --data DIR)")
     return path
+
+
+@pytest.fixture(scope="session")
+def gl_backend() -> str:
+    """The GL backend chosen for this test process ("egl" or "osmesa"); skips the test only
+    where no offscreen GL context can be made. With MPEG4FACE_REQUIRE_GL=1 (CI, where Mesa is
+    installed) a missing context fails instead."""
+    from mpeg4face.render.offscreen import gl_available
+
+    ok, reason = gl_available()
+    if not ok:
+        if os.environ.get("MPEG4FACE_REQUIRE_GL") == "1":
+            pytest.fail(f"no offscreen GL context although MPEG4FACE_REQUIRE_GL=1: {reason}")
+        pytest.skip(f"no offscreen GL context: {reason}")
+    return reason.split(":", 1)[0]

@@ -1,28 +1,12 @@
-"""Fixtures for the render tests: a GL gate and a small synthetic multi-part head."""
+"""Fixtures for the render tests: a small synthetic multi-part head. (The GL gate,
+``gl_backend``, is in tests/conftest.py.)"""
 
 from __future__ import annotations
 
-import os
 from dataclasses import dataclass, field
 
 import numpy as np
 import pytest
-
-
-@pytest.fixture(scope="session")
-def gl_backend() -> str:
-    """The backend chosen for this test process; skips only where no GL context can be made.
-
-    With MPEG4FACE_REQUIRE_GL=1 (CI, where Mesa is installed) a missing context fails instead.
-    """
-    from mpeg4face.render.offscreen import gl_available
-
-    ok, reason = gl_available()
-    if not ok:
-        if os.environ.get("MPEG4FACE_REQUIRE_GL") == "1":
-            pytest.fail(f"no offscreen GL context although MPEG4FACE_REQUIRE_GL=1: {reason}")
-        pytest.skip(f"no offscreen GL context: {reason}")
-    return reason.split(":", 1)[0]
 
 
 @dataclass(frozen=True)

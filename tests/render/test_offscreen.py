@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import dataclasses
 import math
 import subprocess
 import sys
@@ -404,3 +405,33 @@ def test_unlit_parts_and_vertex_colours_show_their_srgb_colours(renderer, synthe
             np.testing.assert_allclose(image[r, c], (20, 90, 200), atol=2)
         else:
             assert image[r, c][2] > image[r, c][1] > image[r, c][0]  # lit, still blue
+
+
+def test_parts_share_draw_calls_by_material(renderer, synthetic_head, make_synthetic_head):
+    head = synthetic_head
+    with HeadRenderer.from_head(head, renderer=renderer) as hr:
+        assert hr.draw_groups == ("skin+eyes",)  # one draw call, colours per vertex
+    parts = (*head.parts[:1], dataclasses.replace(head.parts[1], name="mouth_cavity"))
+    uv = np.zeros((len(head.vertices), 2))
+    texture = np.zeros((4, 4, 3), np.uint8)
+    with HeadRenderer(head.vertices, head.faces, parts=parts, uv=uv, texture=texture,
+                      renderer=renderer) as hr:
+        assert hr.draw_groups == ("skin", "mouth_cavity")  # textured; double-sided
+
+
+def test_renderers_can_live_side_by_side_and_close_in_any_order(gl_backend):
+    import trimesh
+
+    mesh = trimesh.creation.icosphere(subdivisions=2, radius=40.0)
+    camera = Camera.front((0, 0, 0), 300.0)
+    a = OffscreenRenderer(width=48, height=48)
+    b = OffscreenRenderer(width=48, height=48)
+    first = a.render(mesh, camera=camera)
+    a.close()
+    a.close()  # twice is fine
+    np.testing.assert_array_equal(b.render(mesh, camera=camera), first)  # b survives a
+    with pytest.raises(RenderBackendError, match="the renderer is closed"):
+        a.render(mesh, camera=camera)
+    b.close()
+    with OffscreenRenderer(width=48, height=48) as c:
+        np.testing.assert_array_equal(c.render(mesh, camera=camera), first)
