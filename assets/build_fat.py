@@ -224,8 +224,15 @@ def _lips(b: _Builder) -> None:
     rho_up = 0.85 * (nose_y - float(b.fp("8.1")[1]))  # upper lip skin, to just below the nose
     rho_down = 0.9 * (float(b.fp("8.2")[1]) - chin_y)  # lower lip skin, to the chin boss
     rho_corner = 0.55 * xc  # skin around the corners (the modiolus)
-    x_lm = float(b.fp("2.6")[0])
-    nodes = np.array([-xc, -x_lm, 0.0, x_lm, xc])  # right corner, rm, mid, lm, left corner
+    def nodes_of(fp: str) -> np.ndarray:
+        """Hat nodes along x of one lip row: right corner, rm, mid, lm (``fp``), left corner."""
+        x_lm = float(b.fp(fp)[0])
+        return np.array([-xc, -x_lm, 0.0, x_lm, xc])
+
+    # each row's FAPs put their middle node at that row's own midpoint feature point
+    nodes = nodes_of("2.6")
+    row_nodes = {("upper", True): nodes_of("2.6"), ("upper", False): nodes_of("8.5"),
+                 ("lower", True): nodes_of("2.8"), ("lower", False): nodes_of("8.7")}
 
     upper = b.region("upper_lip")
     lower_all = np.union1d(b.region("lower_lip"), b.region("jaw"))
@@ -266,8 +273,8 @@ def _lips(b: _Builder) -> None:
     both = np.concatenate([upper, lower, corner_idx])
     a_in_both = np.concatenate([up_in, lo_in, [0.5, 0.5]])
     a_out_both = np.concatenate([up_out, lo_out, [0.5, 0.5]])
-    hats_up = _hats(v[upper, 0], nodes)
-    hats_lo = _hats(v[lower, 0], nodes)
+    hats = {key: _hats(v[upper if key[0] == "upper" else lower, 0], n)
+            for key, n in row_nodes.items()}
     hats_both = _hats(v[both, 0], nodes)
     # lateral fade beyond the corners is carried by a_in/a_out (raised cosine about the corner)
 
@@ -278,10 +285,10 @@ def _lips(b: _Builder) -> None:
     # node indices: 0 right corner, 1 rm, 2 mid, 3 lm, 4 left corner
     for fap, node, inner in ((4, 2, True), (8, 3, True), (9, 1, True),
                              (51, 2, False), (55, 3, False), (56, 1, False)):
-        vertical(fap, upper, hats_up, node, up_in, up_out, inner)
+        vertical(fap, upper, hats["upper", inner], node, up_in, up_out, inner)
     for fap, node, inner in ((5, 2, True), (10, 3, True), (11, 1, True),
                              (52, 2, False), (57, 3, False), (58, 1, False)):
-        vertical(fap, lower, hats_lo, node, lo_in, lo_out, inner)
+        vertical(fap, lower, hats["lower", inner], node, lo_in, lo_out, inner)
     # corner raise: both lips near the corner (and the skin around it)
     for fap, node, inner in ((12, 4, True), (13, 0, True), (59, 4, False), (60, 0, False)):
         vertical(fap, both, hats_both, node, a_in_both, a_out_both, inner)

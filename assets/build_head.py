@@ -606,14 +606,13 @@ def build_skin() -> dict:
     # inner lip contour: the corner 2.4 is where the inner contours of the closed lips part,
     # one column (4 mm) medial of the commissure 8.3; its midpoints 2.6/2.8 sit a third of the
     # way from the middle to the commissure (iBUG 61-68 on the dlib set of 43 faces: inner
-    # corner at 0.86, midpoints at 0.27 of the half mouth width). The outer midpoints 8.5 and
-    # 8.7 stay in the column of 2.6 because the FAT's lip nodes share one x for all four rows
-    # (iBUG 54 lies at 0.66 and 56-57 at 0.48 of the half width: columns 4 and 3 would cut the
-    # bench's held-out error by 0.5 % once the FAT takes each row's midpoint x).
+    # corner at 0.86, midpoints at 0.27 of the half mouth width). The outer midpoints follow
+    # the same data: 8.5 (iBUG 54) at 0.66 and 8.7 (iBUG 56-57) at 0.48 of the half width,
+    # columns 4 and 3; the FAT takes each row's own midpoint x for its lip nodes.
     up_names = ["2.2", "lip_in_up_1", "2.6", "lip_in_up_3", "lip_in_up_4", "2.4"]
     lo_names = ["2.3", "lip_in_lo_1", "2.8", "lip_in_lo_3", "lip_in_lo_4", "lip_in_lo_5"]
-    ou_names = ["8.1", "8.10", "8.5", "lip_out_up_3", "lip_out_up_4", "lip_out_up_5"]
-    ol_names = ["8.2", "lip_out_lo_1", "8.7", "lip_out_lo_3", "lip_out_lo_4", "lip_out_lo_5"]
+    ou_names = ["8.1", "8.10", "lip_out_up_2", "lip_out_up_3", "8.5", "lip_out_up_5"]
+    ol_names = ["8.2", "lip_out_lo_1", "lip_out_lo_2", "8.7", "lip_out_lo_4", "lip_out_lo_5"]
     def nm(s):
         return s if "." in s else s + "_l"
     for j in range(LIP_COLUMNS + 1):
