@@ -28,11 +28,13 @@ Calibration (:func:`calibrate_camera`), in the paper's order:
 3. the scale ``s`` is the ratio of the marked to the projected outer-eye-corner distance
    (3.7, 3.12), applied about the nose tip (the nose tip stays where it was marked).
 
-Why D = 600 mm (measured, ``bench/bench_adapt.py``): with the default RBF the held-out landmark
-error on the five frontal annotated photos is flat from 450 mm on (4.67 % at 450, 4.52 % at 600,
-4.44 % at 1000 and 2000 mm, 4.48 % orthographic, of the eye distance); 300 mm is 0.8 % worse and
-150 mm breaks down. Within that flat range 600 mm is a usual distance for a head-and-shoulders
-photo, so the paper's "same distance" hypothesis is plausible there.
+Why D = 1000 mm (measured, ``bench/bench_adapt.py``, after the feature points of the generic
+head were placed to the iBUG convention): the mean held-out landmark error of the default RBF on
+the five frontal annotated photos falls with the distance and flattens from about 1 m on
+(5.18 % at 300 mm, 4.28 % at 450, 4.01 % at 600, 3.81 % at 1000, 3.73 % at 2000 mm and
+orthographic, of the outer eye distance); 150 mm breaks down. One metre is a usual distance for
+a head-and-shoulders portrait, so the paper's "same distance for every photo" hypothesis holds
+there, while the projection keeps a (small) perspective that a closer photo would need.
 """
 
 from __future__ import annotations
@@ -44,7 +46,7 @@ import numpy as np
 from mpeg4face.fap.errors import InputError
 
 #: Camera to model origin (the mid-point between the ears), mm; the same for every photo.
-CAMERA_DISTANCE_MM = 600.0
+CAMERA_DISTANCE_MM = 1000.0
 
 
 @dataclass(frozen=True)
