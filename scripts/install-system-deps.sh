@@ -11,6 +11,12 @@
 set -euo pipefail
 
 PACKAGES=(libegl1 libegl-mesa0 libgl1-mesa-dri libgl1 libopengl0 libosmesa6)
+# A fresh Debian/Ubuntu has python3 but not its venv module: add it only where it is missing.
+if ! command -v "${PYTHON:-python3}" >/dev/null 2>&1; then
+    PACKAGES+=(python3 python3-venv)
+elif ! "${PYTHON:-python3}" -c "import ensurepip, venv" >/dev/null 2>&1; then
+    PACKAGES+=(python3-venv)
+fi
 
 if ! command -v dpkg-query >/dev/null 2>&1 || ! command -v apt-get >/dev/null 2>&1; then
     echo "install-system-deps: this script needs dpkg and apt-get (Debian or Ubuntu)." >&2
