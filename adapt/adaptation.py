@@ -386,6 +386,7 @@ def _apply_warp(head: HeadModel, warp: RBFWarp, *, method: str = "auto") -> np.n
         shift = warp.warp(anchors, method="dense")
         for p, d in zip(rigid, shift, strict=True):
             out[p.vertex_slice, :2] += d
+    out.setflags(write=False)  # the adapted head takes it without a copy
     return out
 
 

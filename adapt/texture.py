@@ -109,18 +109,47 @@ def vertex_normals(vertices: np.ndarray, faces: np.ndarray) -> np.ndarray:
     """(n, 3) unit area-weighted vertex normals (zero for vertices in no face)."""
     v = np.asarray(vertices, dtype=np.float64)
     f = np.asarray(faces, dtype=np.intp)
-    e1 = v[f[:, 1]] - v[f[:, 0]]
-    e2 = v[f[:, 2]] - v[f[:, 0]]
-    fn = np.empty_like(e1)
-    fn[:, 0] = e1[:, 1] * e2[:, 2] - e1[:, 2] * e2[:, 1]
-    fn[:, 1] = e1[:, 2] * e2[:, 0] - e1[:, 0] * e2[:, 2]
-    fn[:, 2] = e1[:, 0] * e2[:, 1] - e1[:, 1] * e2[:, 0]
-    n = np.zeros_like(v)
-    for k in range(3):
-        for c in range(3):
-            n[:, c] += np.bincount(f[:, k], weights=fn[:, c], minlength=len(v))
+    a = v[f[:, 0]]
+    e1 = v[f[:, 1]] - a
+    e2 = v[f[:, 2]] - a
+    fn = np.cross(e1, e2)
+    n = _incidence(f, len(v)) @ fn
     length = np.sqrt(np.einsum("ij,ij->i", n, n))[:, None]
     return np.divide(n, length, out=np.zeros_like(n), where=length > 0)
+
+
+_INCIDENCE: dict[int, tuple] = {}
+
+
+def _frozen(a: np.ndarray) -> bool:
+    """Whether nothing can write to ``a``: it and every array it views are read-only."""
+    while not a.flags.writeable:
+        if a.base is None:
+            return True
+        if not isinstance(a.base, np.ndarray):
+            return False
+        a = a.base
+    return False
+
+
+def _incidence(f: np.ndarray, n: int):  # noqa: ANN202
+    """(n, m) sparse vertex-face incidence of the (m, 3) faces ``f``; cached for read-only
+    face arrays (a head's), by identity."""
+    import weakref
+
+    from scipy.sparse import csr_matrix
+
+    entry = _INCIDENCE.get(id(f))
+    if entry is not None and entry[0]() is f and entry[1] == n:
+        return entry[2]
+    rows = f.T.reshape(-1)
+    cols = np.tile(np.arange(len(f)), 3)
+    m = csr_matrix((np.ones(len(rows)), (rows, cols)), shape=(n, len(f)))
+    if _frozen(f):
+        key = id(f)
+        _INCIDENCE[key] = (weakref.ref(f), n, m)
+        weakref.finalize(f, _INCIDENCE.pop, key, None)
+    return m
 
 
 #: Below this mean projected triangle area (px^2) the region mask splats vertices, not triangles.
@@ -351,8 +380,10 @@ def build_texture(
         y1 = int(min(np.ceil(tri_px[..., 1].max()) + pad + 1, margin + h))
         if x1 > x0 and y1 > y0:
             levels = _region_weights(tri_px - [x0, y0], tri_w, (y1 - y0, x1 - x0))
+            # a kernel of +-3 sigma (the 0.3 % of the weight beyond is below a grey level)
+            ksize = 2 * int(np.ceil(3.0 * sigma)) + 1
             alpha = cv2.GaussianBlur(levels.astype(np.float32) * np.float32(1.0 / 255.0),
-                                     (0, 0), sigma)
+                                     (ksize, ksize), sigma)
             crop = photo[y0 - margin : y1 - margin, x0 - margin : x1 - margin]
             fill = image[y0:y1, x0:x1]
             image[y0:y1, x0:x1] = cv2.blendLinear(

@@ -89,9 +89,25 @@ class HeadPart:
 
 
 def _readonly(a: np.ndarray) -> np.ndarray:
+    """``a`` as a read-only array: shared when nothing can write to it already (it and every
+    array it views are read-only, e.g. another head's array), else a read-only copy."""
+    if isinstance(a, np.ndarray) and _frozen(a):
+        return a
     a = np.array(a, copy=True)
     a.setflags(write=False)
     return a
+
+
+def _frozen(a: np.ndarray) -> bool:
+    while True:
+        if a.flags.writeable:
+            return False
+        base = a.base
+        if base is None:
+            return True
+        if not isinstance(base, np.ndarray):
+            return False
+        a = base
 
 
 @dataclass(frozen=True, eq=False)
