@@ -22,12 +22,13 @@ pivots.
 
 The support radius is a fraction of the largest distance between two vertices of the head
 (paper §5: 0.1 to 0.25). That distance is computed from the convex hull once per vertex array
-and cached. ``bench/bench_adapt.py`` measures the accuracy of every function and radius: all
-functions and radii lie within 0.45 % of each other (phi(2,1): 4.52 % at 0.10, 4.44 % at 0.15,
-4.49 % at 0.20, 4.56 % at 0.25 on the five frontal photos) and none folds a camera-facing
-triangle. Leave-one-photo-out, picking phi(2,1)'s radius on four photos and scoring the fifth
-gives 4.55 %, no better than keeping 0.10 (4.52 %), so the small gain at 0.15 is not
-significant on this data; hence :data:`DEFAULT_RADIUS` = 0.10 (29 mm on the generic head).
+and cached. ``bench/bench_adapt.py`` measures the held-out NME of every function and radius on
+the five frontal photos (table (b)): all lie within 0.55 % of each other and none folds a
+camera-facing triangle. For the default function phi(2,1) (the paper's suggestion, C2 and
+positive definite in 3-D) the radius 0.10 scores best: 3.81 % at 0.10, 3.87 % at 0.15, 3.96 %
+at 0.20, 4.02 % at 0.25; hence :data:`DEFAULT_RADIUS` = 0.10 (29 mm on the generic head).
+Counted over the three near-frontal AFLW photos as well, 0.15 is better (4.04 % against
+4.20 % over all eight); the default follows the frontal photos the method is made for.
 """
 
 from __future__ import annotations

@@ -6,9 +6,9 @@ Accuracy (``faces/lfpw``: 4 photos with hand-corrected iBUG 68 points; ``faces/a
 frontal image00050 and, separately, the near-frontal photos within our pose limits): adapt with
 the head's 18 controls, then compare the projected feature points that were annotated but were
 not controls with their annotation. NME = mean distance / outer-eye-corner distance (3.7-3.12
-as annotated). Tables: (a) calibration alone, (b) every RBF at radii 0.10 to 0.25, (c) the
-default; the camera distance sweep; the eos-comparable protocol (18 iBUG controls, 9 held-out
-iBUG points; eos 4.86 %, a 2-D similarity of its mean shape 4.88 %).
+as annotated). Tables: (a) calibration alone, (b) every RBF at radii 0.10 to 0.25 (means, then
+per photo), (c) the default; the camera distance sweep; the eos-comparable protocol (18 iBUG
+controls, 9 held-out iBUG points; eos 4.86 %, a 2-D similarity of its mean shape 4.88 %).
 
 Speed: median adaptation time of the generic head (no file IO) with and without the texture,
 and of the head subdivided to about 100 000 vertices (k-d tree path vs dense), beside targets.
@@ -190,6 +190,11 @@ def accuracy(head: HeadModel, photos: list[dict], *, quick: bool) -> dict:
           "triangles within 60 deg of facing the camera whose projection flips (sum over the "
           "frontal photos)",
           ["function", *[f"r={r:g}" for r in RADII], *[f"folds {r:g}" for r in RADII]], rows)
+    short = [n.replace("image", "im") for n in names]
+    table("(b) per photo: every function x radius (NME %; mean = the frontal photos)",
+          ["function", "r", *short, "mean"],
+          [[name, r, *grid[(name, r)], mean_frontal(grid[(name, r)])]
+           for name in funcs for r in RADII])
     best = min(grid, key=lambda k: mean_frontal(grid[k]))
     print(f"\nbest: {best[0]} r={best[1]:g} -> {mean_frontal(grid[best]):.2f} %; "
           f"default {DEFAULT_RBF} r={DEFAULT_RADIUS:g} -> {mean_frontal(default):.2f} %")

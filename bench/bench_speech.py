@@ -13,7 +13,13 @@ Cases (median of the repeats):
   (shared data: eSpeak 1.51 phoneme events, Polly speech marks; also our live 1.52 synthesis):
   the fraction of the 1-ms instants on which both show the same viseme, strict, over speech
   only, and with MPEG-4 visemes 4 (t d) and 8 (n l) counted as one, since Polly's viseme ``t``
-  is t d n l.
+  is t d n l. "raw" compares both tracks on their own clocks (ms against ms); "norm" maps each
+  track's speech span (first to last non-silent viseme) onto [0, 1] first, so that a different
+  speaking rate or lead-in does not count as disagreement; "seq" ignores timing altogether: the
+  longest common subsequence of the two viseme sequences (silence dropped, repeats merged) over
+  the longer sequence. On this sentence the spans are nearly equal (eSpeak 0-1212 ms, Polly
+  6-1182 ms), so normalising changes little; the sequences agree far better than the timings,
+  i.e. most disagreement is where inside the utterance each engine puts its phoneme boundaries.
 """
 
 from __future__ import annotations
@@ -28,7 +34,7 @@ from pathlib import Path
 from mpeg4face.fap import tts
 from mpeg4face.fap.coarticulation import visemes_to_faps
 from mpeg4face.fap.fapfile import write_fap
-from mpeg4face.fap.visemes import read_visemes, viseme_agreement
+from mpeg4face.fap.visemes import read_visemes, viseme_agreement, viseme_sequence_agreement
 from mpeg4face.pipeline.commands.speech import speak_to_folder
 
 SENTENCE = "Mary had a little lamb, its fleece was white as snow."
@@ -86,7 +92,9 @@ def bench_pipeline(repeats: int) -> tuple[list[tuple[str, float]], float]:
     return rows, speech.duration_ms / 1000.0
 
 
-def bench_agreement(data: Path) -> list[tuple[str, float, float, float]]:
+def bench_agreement(data: Path) -> list[tuple[str, str, float, float, float, float]]:
+    """Rows (pair, set, raw strict, raw speech-only, normalised, sequence) for the strict
+    MPEG-4 visemes and for 4 = 8."""
     polly = read_visemes(
         data / "visemes/polly/polly_doc_example1_MaryLamb_Joanna_viseme_word_sentence.jsonl"
     )
@@ -97,14 +105,18 @@ def bench_agreement(data: Path) -> list[tuple[str, float, float, float]]:
         ("eSpeak 1.51 events vs Polly", espeak_151),
         ("eSpeak 1.52 live vs Polly", live),
     ):
-        rows.append(
-            (
-                name,
-                viseme_agreement(track, polly),
-                viseme_agreement(track, polly, speech_only=True),
-                viseme_agreement(track, polly, equivalent=[{4, 8}]),
+        for set_name, eq in (("15", ()), ("4=8", [{4, 8}])):
+            matches, n_a, n_b = viseme_sequence_agreement(track, polly, equivalent=eq)
+            rows.append(
+                (
+                    name,
+                    set_name,
+                    viseme_agreement(track, polly, equivalent=eq),
+                    viseme_agreement(track, polly, speech_only=True, equivalent=eq),
+                    viseme_agreement(track, polly, normalise_time=True, equivalent=eq),
+                    matches / max(n_a, n_b),
+                )
             )
-        )
     return rows
 
 
@@ -131,9 +143,9 @@ def main(argv: list[str] | None = None) -> int:
 
     if (args.data / "visemes").is_dir():
         print('\nViseme agreement, "Mary had a little lamb." (fraction of time, 1-ms steps)')
-        print(f"  {'pair':<30}{'strict':>8}{'speech':>8}{'4=8':>8}")
-        for name, strict, speech, merged in bench_agreement(args.data):
-            print(f"  {name:<30}{strict:>8.3f}{speech:>8.3f}{merged:>8.3f}")
+        print(f"  {'pair':<30}{'visemes':>8}{'raw':>8}{'raw sp.':>8}{'norm':>8}{'seq':>8}")
+        for name, set_name, raw, speech, norm, seq in bench_agreement(args.data):
+            print(f"  {name:<30}{set_name:>8}{raw:>8.3f}{speech:>8.3f}{norm:>8.3f}{seq:>8.3f}")
     else:
         print(
             f"\n(agreement skipped: no shared data at {args.data}; pass --data DIR)",

@@ -21,7 +21,8 @@ Normalisation before lookup (silent, these marks do not change the viseme class)
 * ``espeak``: stress ``' , %`` and ``=`` removed (``h@l'oU`` gives ``h @ l oU``); on a miss
   ``:``, ``~`` and ``#`` are removed too (``E~`` -> ``E``).
 
-Lookup order: the silence symbols of the alphabet (``""``, ``sil``, ``sp``, ``_`` ...) give 0;
+Lookup order: the silence symbols of the alphabet (``""``, ``sil``, ``sp``, ``_`` ...) and, in
+``ipa`` and ``espeak``, eSpeak's language-switch markers (``(en)``, ``(de)``: no sound) give 0;
 then the whole normalised symbol; then a longest-match split into table symbols (``əl`` ->
 ``ə`` + ``l``; IPA, SAMPA and eSpeak are compositional, so this is silent there; for ARPAbet,
 which is not, it warns).
@@ -36,6 +37,7 @@ from __future__ import annotations
 
 import functools
 import json
+import re
 import unicodedata
 import warnings
 from collections.abc import Iterable, Sequence
@@ -50,6 +52,7 @@ _STRIP_ALWAYS = {
     "espeak": "',%=",
 }
 _STRIP_ON_MISS = {"ipa": "", "arpabet": "", "sampa": "", "espeak": ":~#"}
+_LANGUAGE_SWITCH = re.compile(r"\([a-z]{2,3}(-[a-z0-9]+)*\)")
 _COMPOSITIONAL = {"ipa": True, "arpabet": False, "sampa": True, "espeak": True}
 
 
@@ -138,6 +141,8 @@ def lookup(symbol: str, alphabet: str) -> tuple[tuple[int, ...], str | None]:
     table, silence, longest = _alphabet(alphabet)
     s = _normalise(symbol, alphabet)
     if s in silence or symbol in silence or not s:
+        return (0,), None
+    if alphabet in ("ipa", "espeak") and _LANGUAGE_SWITCH.fullmatch(symbol.strip()):
         return (0,), None
     if s in table:
         return table[s], None

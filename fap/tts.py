@@ -21,8 +21,12 @@ espeakINITIALIZE_PHONEME_EVENTS | espeakINITIALIZE_PHONEME_IPA)``; ``espeak_SetS
 collects int16 samples and events; ``espeakEVENT_PHONEME`` (7) carries the phoneme in
 ``id.string`` (IPA, UTF-8, at most 8 bytes) and its onset in ``audio_position`` (ms from the
 start of this synthesis). Each phoneme lasts until the next phoneme event; the last one until the
-end of the audio. Pauses come out as empty strings. We ask for IPA (not eSpeak's ASCII
-mnemonics) because one IPA table then serves every language's voice.
+end of the audio; when the first event comes after 0 ms (eSpeak often starts ~10 ms in) a pause
+fills the time before it, so the track covers [0, duration]. Pauses come out as empty strings;
+the language-switch markers eSpeak sends as phonemes (``(en)`` when a German voice reads an
+English word) are dropped.
+We ask for IPA (not eSpeak's ASCII mnemonics) because one IPA table then serves every language's
+voice.
 """
 
 from __future__ import annotations
@@ -150,6 +154,10 @@ class _Engine:
         lib.espeak_SetSynthCallback.restype = None
         lib.espeak_SetVoiceByName.argtypes = [ctypes.c_char_p]
         lib.espeak_SetVoiceByName.restype = ctypes.c_int
+        lib.espeak_SetVoiceByProperties.argtypes = [ctypes.POINTER(_Voice)]
+        lib.espeak_SetVoiceByProperties.restype = ctypes.c_int
+        lib.espeak_GetCurrentVoice.argtypes = []
+        lib.espeak_GetCurrentVoice.restype = ctypes.POINTER(_Voice)
         lib.espeak_SetParameter.argtypes = [ctypes.c_int, ctypes.c_int, ctypes.c_int]
         lib.espeak_SetParameter.restype = ctypes.c_int
         lib.espeak_ListVoices.argtypes = [ctypes.c_void_p]
@@ -177,6 +185,7 @@ class _Engine:
         self._callback = _SynthCallback(self._on_synth)  # keep a reference: C holds the pointer
         lib.espeak_SetSynthCallback(self._callback)
         self.voice: str | None = None
+        self._variants: frozenset[str] | None = None
         self.version = (lib.espeak_Info(None) or b"?").decode("ascii", "replace")
 
     def _on_synth(self, wav, n_samples, events) -> int:  # noqa: ANN001
@@ -211,13 +220,48 @@ class _Engine:
             i += 1
         return out
 
+    def variants(self) -> frozenset[str]:
+        """The voice variants (``f3``, ``klatt``, ``Alex``...: the ``+variant`` of a voice)."""
+        if self._variants is None:
+            buffer = ctypes.create_string_buffer(b"variant")
+            spec = _Voice(languages=ctypes.cast(buffer, ctypes.c_void_p).value)
+            array = self.lib.espeak_ListVoices(ctypes.byref(spec))
+            names = []
+            i = 0
+            while array[i]:
+                ident = (array[i].contents.identifier or b"").decode("utf-8", "replace")
+                names.append(ident.rsplit("/", 1)[-1])
+                i += 1
+            self._variants = frozenset(names)
+        return self._variants
+
     def set_voice(self, voice: str) -> None:
+        """Select ``voice`` as the ``espeak-ng -v`` option does: by voice name or file name
+        (``en-us``, ``gmw/en``, ``English (Great Britain)``, with an optional ``+variant`` that
+        must be one of :meth:`variants`), else as a language (``en-gb``, ``fr-fr``:
+        ``espeak_SetVoiceByProperties``, eSpeak's own best match), keeping the variant."""
         if voice == self.voice:
             return
-        if not voice or self.lib.espeak_SetVoiceByName(voice.encode("utf-8")) != _EE_OK:
-            self.voice = None
+        self.voice = None
+        if not voice or not self._select(voice):
             raise InputError(f"unsupported voice {voice!r}; {LIST_VOICES_HINT}")
         self.voice = voice
+
+    def _select(self, voice: str) -> bool:
+        lib = self.lib
+        language, plus, variant = voice.partition("+")
+        if not language or (plus and variant not in self.variants()):
+            return False  # eSpeak itself ignores an unknown variant silently
+        if lib.espeak_SetVoiceByName(voice.encode("utf-8")) == _EE_OK:
+            return True
+        buffer = ctypes.create_string_buffer(language.encode("utf-8"))
+        spec = _Voice(languages=ctypes.cast(buffer, ctypes.c_void_p).value)
+        if lib.espeak_SetVoiceByProperties(ctypes.byref(spec)) != _EE_OK:
+            return False
+        if not plus:
+            return True
+        chosen = lib.espeak_GetCurrentVoice().contents.identifier or b""
+        return lib.espeak_SetVoiceByName(chosen + b"+" + variant.encode("utf-8")) == _EE_OK
 
     def synth(self, text: str, rate: int) -> tuple[np.ndarray, list[tuple[int, int, str]]]:
         self.lib.espeak_SetParameter(_PARAM_RATE, int(rate), 0)
@@ -315,8 +359,14 @@ def synthesize(text: str, *, voice: str = DEFAULT_VOICE, rate: int = RATE_DEFAUL
         sample_rate = engine.sample_rate
         version = engine.version
     duration_ms = int(round(1000.0 * len(samples) / sample_rate))
-    onsets = [(pos, ph) for kind, pos, ph in events if kind == _EVENT_PHONEME]
+    onsets = [
+        (pos, ph)
+        for kind, pos, ph in events
+        if kind == _EVENT_PHONEME and not is_language_switch(ph)
+    ]
     phonemes = []
+    if onsets and onsets[0][0] > 0:  # eSpeak starts some words ~10 ms in: a pause until then
+        phonemes.append(("", 0, min(int(onsets[0][0]), duration_ms)))
     for k, (pos, ph) in enumerate(onsets):
         start = min(max(int(pos), 0), duration_ms)
         end = onsets[k + 1][0] if k + 1 < len(onsets) else duration_ms
@@ -333,6 +383,13 @@ def synthesize(text: str, *, voice: str = DEFAULT_VOICE, rate: int = RATE_DEFAUL
         rate=int(rate),
         engine=f"eSpeak NG {version}",
     )
+
+
+def is_language_switch(phoneme: str) -> bool:
+    """Whether ``phoneme`` is eSpeak's language-switch marker (``(en)``, ``(de)``...): it comes
+    as a phoneme event where a voice reads a foreign word with another language's rules, but it
+    is no sound. :func:`synthesize` drops it (the phoneme before it lasts until the next one)."""
+    return phoneme.startswith("(") and phoneme.endswith(")") and len(phoneme) > 2
 
 
 def engine_version() -> str:

@@ -62,7 +62,7 @@ def read_dlib_xml(
     if image is None:
         if len(images) > 1:
             raise InputError(
-                f"the file holds {len(images)} images; choose one with image= (--image): "
+                f"the file holds {len(images)} images; choose one with image= (CLI: --image NAME): "
                 f"{listing}",
                 path=path,
             )
@@ -87,7 +87,7 @@ def read_dlib_xml(
         if not 0 <= box < len(boxes):
             raise InputError(
                 f"image {name!r} has {len(boxes)} faces with landmarks (box 0 to "
-                f"{len(boxes) - 1}); box={box} does not exist",
+                f"{len(boxes) - 1}); box={box} (CLI: --face {box}) does not exist",
                 path=path,
             )
         box_el = boxes[box]

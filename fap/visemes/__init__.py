@@ -37,6 +37,7 @@ suffix matches and whose ``sniff`` accepts the file's head win; failing that any
 from __future__ import annotations
 
 import importlib.metadata
+import json
 import logging
 from collections.abc import Callable, Iterable, Sequence
 from dataclasses import dataclass
@@ -130,35 +131,91 @@ class VisemeTrack:
         return out
 
 
+def _canonical(equivalent: Iterable[Iterable[int]]) -> np.ndarray:
+    """(15,) int64: each viseme's representative, the smallest of its ``equivalent`` group."""
+    canon = np.arange(N_VISEMES)
+    for group in equivalent:
+        group = sorted(int(v) for v in group)
+        canon[group] = group[0]
+    return canon
+
+
+def speech_span_ms(track: VisemeTrack) -> tuple[int, int]:
+    """(start of the first, end of the last) non-silent segment; ValueError if there is none."""
+    spoken = [(a, b) for a, b, v, _ in track.segments if v != 0]
+    if not spoken:
+        raise ValueError(f"the track {track.source!r} has no speech (only silence)")
+    return spoken[0][0], spoken[-1][1]
+
+
 def viseme_agreement(
     a: VisemeTrack,
     b: VisemeTrack,
     *,
     step_ms: int = 1,
     speech_only: bool = False,
+    normalise_time: bool = False,
     equivalent: Iterable[Iterable[int]] = (),
 ) -> float:
     """Fraction of time on which two tracks show the same MPEG-4 viseme.
 
-    Both are sampled every ``step_ms`` over [0, max(end of a, end of b)); uncovered time is
-    silence (0). With ``speech_only`` only instants where at least one track is not silent
-    count. ``equivalent`` lists groups of visemes to count as equal (e.g. ``[{4, 8}]`` when
-    one source merges t/d with n/l, as Polly does).
+    Raw (default): both are sampled every ``step_ms`` over [0, max(end of a, end of b)) on their
+    own clocks; uncovered time is silence (0). With ``normalise_time`` each track's speech span
+    (:func:`speech_span_ms`: first to last non-silent segment) is mapped onto [0, 1] and both
+    are sampled at the same fractions (midpoints of ``span / step_ms`` steps, the longer span's
+    count): a uniform time warp, so that two voices speaking the same text at different rates
+    or after different lead-in silences are compared phoneme against phoneme, not millisecond
+    against millisecond. With ``speech_only`` only instants where at least one track is not
+    silent count. ``equivalent`` lists groups of visemes to count as equal (e.g. ``[{4, 8}]``
+    when one source merges t/d with n/l, as Polly does).
     """
-    end = max(a.end_ms, b.end_ms)
-    if end <= 0:
-        raise ValueError("both tracks are empty")
-    t = np.arange(0, end, step_ms, dtype=np.float64)
-    va, vb = a.viseme_at(t), b.viseme_at(t)
-    canon = np.arange(N_VISEMES)
-    for group in equivalent:
-        group = sorted(int(v) for v in group)
-        canon[group] = group[0]
+    canon = _canonical(equivalent)
+    if normalise_time:
+        (a0, a1), (b0, b1) = speech_span_ms(a), speech_span_ms(b)
+        n = max(1, int(np.ceil(max(a1 - a0, b1 - b0) / step_ms)))
+        u = (np.arange(n, dtype=np.float64) + 0.5) / n
+        va, vb = a.viseme_at(a0 + u * (a1 - a0)), b.viseme_at(b0 + u * (b1 - b0))
+    else:
+        end = max(a.end_ms, b.end_ms)
+        if end <= 0:
+            raise ValueError("both tracks are empty")
+        t = np.arange(0, end, step_ms, dtype=np.float64)
+        va, vb = a.viseme_at(t), b.viseme_at(t)
     va, vb = canon[va], canon[vb]
-    keep = (va != 0) | (vb != 0) if speech_only else np.ones(t.shape, bool)
+    keep = (va != 0) | (vb != 0) if speech_only else np.ones(va.shape, bool)
     if not keep.any():
         return 1.0
     return float(np.mean(va[keep] == vb[keep]))
+
+
+def viseme_sequence(track: VisemeTrack, *, equivalent: Iterable[Iterable[int]] = ()) -> list[int]:
+    """The track's spoken visemes in order, silence dropped and repeats merged (after mapping
+    ``equivalent`` groups to one viseme): ``m ɛ ɹ i`` -> ``[1, 11, 9, 12]``."""
+    canon = _canonical(equivalent)
+    out: list[int] = []
+    for v in track.visemes:
+        c = int(canon[v])
+        if c != 0 and (not out or out[-1] != c):
+            out.append(c)
+    return out
+
+
+def viseme_sequence_agreement(
+    a: VisemeTrack, b: VisemeTrack, *, equivalent: Iterable[Iterable[int]] = ()
+) -> tuple[int, int, int]:
+    """Timing-free agreement of two tracks: ``(matches, len a, len b)`` where ``matches`` is the
+    length of the longest common subsequence of their :func:`viseme_sequence` lists (the most
+    visemes a monotone alignment can pair up). ``matches / max(len a, len b)`` is 1 only when
+    both say the same visemes in the same order."""
+    sa, sb = viseme_sequence(a, equivalent=equivalent), viseme_sequence(b, equivalent=equivalent)
+    row = [0] * (len(sb) + 1)
+    for x in sa:
+        prev_diag = 0
+        for j, y in enumerate(sb, start=1):
+            keep = row[j]
+            row[j] = prev_diag + 1 if x == y else max(row[j], row[j - 1])
+            prev_diag = keep
+    return row[-1], len(sa), len(sb)
 
 
 # --------------------------------------------------------------------------- readers
@@ -240,6 +297,16 @@ def read_text(path: Path) -> str:
     except OSError as error:
         raise InputError(f"cannot read the file: {error.strerror}", path=path) from None
     return decode_text(raw, Path(path))
+
+
+def read_json(path: Path) -> tuple[str, object]:
+    """A whole JSON file: ``(text, document)``; InputError naming the line if it is not JSON.
+    (The text is kept so that errors found later can name a line, see :func:`line_of`.)"""
+    text = read_text(path)
+    try:
+        return text, json.loads(text)
+    except json.JSONDecodeError as error:
+        raise InputError(f"not valid JSON ({error.msg})", path=path, line=error.lineno) from None
 
 
 def detect_format(path: str | Path) -> VisemeReader:
@@ -398,4 +465,7 @@ __all__ = [
     "detect_format",
     "read_visemes",
     "viseme_agreement",
+    "viseme_sequence",
+    "viseme_sequence_agreement",
+    "speech_span_ms",
 ]

@@ -15,23 +15,18 @@ event). Empty phonemes are pauses. The alphabet is IPA when the tool string says
 
 from __future__ import annotations
 
-import json
 import warnings
 from pathlib import Path
 
 from ..errors import InputError
 from ..phonemes import lookup
-from . import VisemeReader, VisemeTrack, line_of, onsets_to_segments, read_text
+from . import VisemeReader, VisemeTrack, line_of, onsets_to_segments, read_json
 
 
 def read_espeak_events(path: str | Path) -> VisemeTrack:
     """Read an eSpeak NG events JSON (see the module docstring)."""
     path = Path(path)
-    text = read_text(path)
-    try:
-        doc = json.loads(text)
-    except json.JSONDecodeError as error:
-        raise InputError(f"not valid JSON ({error.msg})", path=path, line=error.lineno) from None
+    text, doc = read_json(path)
     events = doc.get("events") if isinstance(doc, dict) else None
     if not isinstance(events, list):
         raise InputError('expected an object with "events": [...]', path=path)

@@ -30,7 +30,7 @@ from pathlib import Path
 
 from ..atomic import atomic_path
 from ..errors import InputError
-from . import VisemeReader, VisemeTrack, intervals_to_segments, line_of, read_text
+from . import VisemeReader, VisemeTrack, intervals_to_segments, line_of, read_json
 
 FORMAT_ID = "mpeg4face-visemes"
 VERSION = 1
@@ -81,11 +81,7 @@ def _int(value, what: str, path: Path, line: int | None) -> int:  # noqa: ANN001
 def read_visemes_json(path: str | Path) -> VisemeTrack:
     """Read our viseme JSON (see the module docstring)."""
     path = Path(path)
-    text = read_text(path)
-    try:
-        doc = json.loads(text)
-    except json.JSONDecodeError as error:
-        raise InputError(f"not valid JSON ({error.msg})", path=path, line=error.lineno) from None
+    text, doc = read_json(path)
     if not isinstance(doc, dict) or doc.get("format") != FORMAT_ID:
         raise InputError(f'not a {FORMAT_ID} file: "format" must be "{FORMAT_ID}"', path=path)
     if doc.get("version") != VERSION:

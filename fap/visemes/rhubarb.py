@@ -13,7 +13,6 @@ Shapes map to MPEG-4 visemes by the ``rhubarb`` set of ``fap/data/phoneme_viseme
 
 from __future__ import annotations
 
-import json
 import re
 import xml.parsers.expat
 from pathlib import Path
@@ -27,6 +26,7 @@ from . import (
     line_of,
     map_label,
     onsets_to_segments,
+    read_json,
     read_text,
     seconds_to_ms,
 )
@@ -125,11 +125,7 @@ def read_rhubarb_json(path: str | Path) -> VisemeTrack:
     """Read Rhubarb's JSON export."""
     path = Path(path)
     table = viseme_set("rhubarb")
-    text = read_text(path)
-    try:
-        doc = json.loads(text)
-    except json.JSONDecodeError as error:
-        raise InputError(f"not valid JSON ({error.msg})", path=path, line=error.lineno) from None
+    text, doc = read_json(path)
     cues = doc.get("mouthCues") if isinstance(doc, dict) else None
     if not isinstance(cues, list) or not cues:
         raise InputError('expected "mouthCues": [ ... ] with at least one cue', path=path)

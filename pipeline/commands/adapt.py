@@ -47,6 +47,11 @@ def register(sub: argparse._SubParsersAction) -> None:
     parser.add_argument("--format", metavar="NAME", default=None,
                         help="points file format (json, ibug-pts, dlib-xml, aflw-mat); "
                         "default: from the suffix or content")
+    parser.add_argument("--image", metavar="NAME", default=None,
+                        help="dlib XML only: the <image file=...> entry to read (default: the "
+                        "entry named like PHOTO, when the file holds several)")
+    parser.add_argument("--face", metavar="N", type=int, default=None,
+                        help="dlib XML only: the 0-based face (<box>) of that image (default 0)")
     parser.add_argument("--rbf", metavar="NAME", default=DEFAULT_RBF,
                         help=f"radial basis function: {', '.join(RBF_FUNCTIONS)} "
                         f"(default {DEFAULT_RBF})")
@@ -81,7 +86,8 @@ def run_adapt(args: argparse.Namespace) -> int:
     t_io = time.perf_counter()
     photo = read_photo(args.photo)
     h, w = photo.shape[:2]
-    points = read_feature_points(args.points, format=args.format, image_size=(w, h))
+    points = read_feature_points(args.points, format=args.format, image_size=(w, h),
+                                 **_reader_options(args))
     head = load_generic_head()
     read_ms = (time.perf_counter() - t_io) * 1000.0
     controls = None
@@ -137,6 +143,38 @@ def run_adapt(args: argparse.Namespace) -> int:
     }
     emit(summary, args, _text)
     return 0
+
+
+def _reader_options(args: argparse.Namespace) -> dict:
+    """``image=`` / ``box=`` for a dlib XML points file; ``--image``/``--face`` elsewhere are
+    an error. Without ``--image``, the XML entry named like the photo is taken when there is
+    one (a dlib file usually lists many photos)."""
+    from mpeg4face.adapt.formats import SUFFIXES, sniff_format
+    from mpeg4face.adapt.formats.dlib_xml import list_faces
+
+    path = Path(args.points)
+    if not path.is_file():
+        return {}  # the reader reports the missing file
+    name = args.format or SUFFIXES.get(path.suffix.lower()) or sniff_format(path)
+    if name != "dlib-xml":
+        if args.image is not None or args.face is not None:
+            raise InputError(
+                f"--image and --face choose a face of a dlib XML file; {path.name} is "
+                f"{name or 'of an unknown format'}: drop them",
+                path=path,
+            )
+        return {}
+    options: dict = {}
+    image = args.image
+    if image is None:
+        photo = Path(args.photo).name
+        if any(Path(f.replace("\\", "/")).name == photo for f, _ in list_faces(path)):
+            image = photo
+    if image is not None:
+        options["image"] = image
+    if args.face is not None:
+        options["box"] = args.face
+    return options
 
 
 def _text(s: dict) -> str:

@@ -14,7 +14,8 @@ text with eSpeak NG (offline, through ``espeakng-loader``'s library) and writes,
 ``mpeg4face visemes-to-fap FILE [--format NAME] [--fps 25] [--audio WAV] -o OUT.fap`` turns a
 viseme or phoneme timing file (Polly, Azure/SAPI, Oculus, Rhubarb, TextGrid, Papagayo, MOHO,
 eSpeak events, our JSON; ``--list-formats``) into a ``.fap``; ``--audio`` makes the stream
-exactly as long as the recording.
+exactly as long as the recording (a last viseme running past its end is cut; a file with visemes
+that start after the recording ends is refused as made for another recording).
 
 Our viseme JSON (``visemes.json``, version 1)::
 
@@ -42,9 +43,13 @@ from __future__ import annotations
 
 import argparse
 from pathlib import Path
+from typing import TYPE_CHECKING
 
 from mpeg4face.fap.errors import InputError
 from mpeg4face.pipeline.output import add_json_flag, emit
+
+if TYPE_CHECKING:
+    from mpeg4face.fap.visemes import VisemeTrack
 
 OUTPUT_FILES = ("speech.wav", "phonemes.json", "visemes.json", "speech.fap")
 
@@ -226,7 +231,10 @@ def _visemes_to_fap(args: argparse.Namespace) -> int:
     track = read_visemes(args.file, format=args.format)
     if not track.segments:
         raise InputError("the file has no visemes", path=args.file)
-    duration = audio_duration_ms(args.audio) if args.audio is not None else track.end_ms
+    duration = track.end_ms
+    if args.audio is not None:
+        duration = audio_duration_ms(args.audio)
+        _check_fits_audio(track, duration, args.file, args.audio)
     stream = visemes_to_faps(track, fps=args.fps, duration_ms=duration, name=args.file.stem)
     write_fap(stream, args.out, dialect=args.dialect)
     report = {
@@ -240,6 +248,19 @@ def _visemes_to_fap(args: argparse.Namespace) -> int:
     }
     emit(report, args, _v2f_text)
     return 0
+
+
+def _check_fits_audio(track: VisemeTrack, audio_ms: int, path: Path, audio: Path) -> None:
+    """InputError when a viseme starts at or after the end of the audio (the wrong recording,
+    or a file for another take); a last viseme that merely runs over the end is cut."""
+    late = [s for s in track.segments if s[2] != 0 and s[0] >= audio_ms]
+    if late:
+        start, _, _, label = late[0]
+        raise InputError(
+            f"viseme {label!r} starts at {start} ms but the audio {audio} lasts only "
+            f"{audio_ms} ms; give the recording this file was made for",
+            path=path,
+        )
 
 
 def _formats_text(r: dict) -> str:

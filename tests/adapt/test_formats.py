@@ -111,11 +111,13 @@ def test_dlib_xml(shared_data):
 @pytest.mark.data
 def test_dlib_xml_choice_errors(shared_data):
     path = shared_data / "faces" / "dlib" / "training_with_face_landmarks.xml"
-    with pytest.raises(InputError, match=r"holds 4 images; choose one with image=.*2008_001009"):
+    with pytest.raises(InputError, match=r"holds 4 images; choose one with image= "
+                       r"\(CLI: --image NAME\): .*2008_001009"):
         read_feature_points(path)
     with pytest.raises(InputError, match=r"no image 'nope.jpg' in the file; available: 2007_0077"):
         read_feature_points(path, image="nope.jpg")
-    with pytest.raises(InputError, match=r"has 7 faces with landmarks \(box 0 to 6\); box=7"):
+    with pytest.raises(InputError, match=r"has 7 faces with landmarks \(box 0 to 6\); box=7 "
+                       r"\(CLI: --face 7\) does not exist"):
         read_feature_points(path, image="2007_007763.jpg", box=7)
     with pytest.raises(InputError, match="has no box with landmark parts"):
         read_feature_points(path.with_name("training.xml"), image="2008_001009.jpg")

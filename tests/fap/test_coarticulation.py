@@ -163,3 +163,33 @@ def test_real_files_give_streams_as_long_as_the_file(shared_data):
         for a, b, v, _ in track.segments:
             if v == 1:
                 assert np.all(mid[frames_of(a, b, 24, stream.n_frames)] <= 0)
+
+
+@pytest.mark.parametrize(
+    "sub, n_bilabials",
+    [
+        ("polly/polly_doc_example1_MaryLamb_Joanna_viseme_word_sentence.jsonl", 2),
+        ("polly/aws-samples_amazon-polly-metahumans_human.jsonl", 1),
+        ("espeak/espeak_en-us_mary_ipa.events.json", 2),
+        ("espeak/espeak_en-us_mary_mnemonic.events.json", 2),
+        ("espeak/espeak_en-us_lame_ipa.events.json", 4),
+        ("papagayo/scared.pgo", 9),
+        ("textgrid/praatio_bobby_phones.TextGrid", 3),
+        ("textgrid/praatio_sppas_output_bobby.TextGrid", 3),
+        ("textgrid/praatio_mary.TextGrid", 2),
+    ],
+)
+@pytest.mark.parametrize("fps", [25.0, 60.0])
+@pytest.mark.filterwarnings("ignore:.*unknown arpabet phoneme 'PT'; read as P \\+ T")
+def test_every_bilabial_of_the_real_files_reaches_closure(shared_data, sub, n_bilabials, fps):
+    track = read_visemes(shared_data / "visemes" / sub)
+    stream = visemes_to_faps(track, fps=fps)
+    mid, lat = gaps_mm(stream)
+    bilabials = [s for s in track.segments if s[2] == 1]
+    assert len(bilabials) == n_bilabials
+    for a, b, _, label in bilabials:
+        frames = frames_of(a, b, fps, stream.n_frames)
+        assert np.all(mid[frames] <= 0.0), (label, a, b, mid[frames])
+        assert np.all(lat[frames] <= 0.0), (label, a, b, lat[frames])
+        assert np.all(stream.viseme[frames, 0] == 1)
+    assert mid.max() > 5.0  # and the mouth opens elsewhere

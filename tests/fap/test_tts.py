@@ -36,6 +36,17 @@ def test_english_audio_and_phonemes_cover_the_audio():
     assert spoken[-2:] == ["ˈæ", "m"]
 
 
+def test_a_late_first_phoneme_gets_a_leading_pause():
+    # eSpeak puts the b of "Bob" ~12 ms into the audio: the track still starts at 0
+    s = tts.synthesize("Bob bought a map.")
+    assert s.phonemes[0][0] == "" and s.phonemes[0][1] == 0
+    assert s.phonemes[1][0] == "b" and 5 <= s.phonemes[1][1] <= 30
+    assert s.phonemes[0][2] == s.phonemes[1][1]
+    assert s.phonemes[-1][2] == s.duration_ms
+    for (_, _, end), (_, start, _) in zip(s.phonemes, s.phonemes[1:], strict=False):
+        assert end == start
+
+
 def test_same_onsets_as_the_recorded_espeak_events(shared_data):
     """Our ctypes binding (1.52) gives the phoneme onsets recorded from Debian's 1.51."""
     import json
@@ -96,6 +107,34 @@ def test_voice_variant_is_accepted():
     assert s.duration_ms > 200
 
 
+@pytest.mark.parametrize("language, expected", [("en-gb", "əʊ"), ("fr-fr", "ʁ"), ("es-mx", "ɾ")])
+def test_a_listed_language_selects_its_voice(language, expected):
+    # en-gb, fr-fr and es-mx are languages of the voices gmw/en, roa/fr and roa/es-419, not
+    # voice names: they are chosen the way `espeak-ng -v` chooses them
+    assert any(language in v.languages for v in tts.list_voices())
+    text = {"en-gb": "Hello, go home.", "fr-fr": "Bonjour, rouge.", "es-mx": "Para ti, pero."}
+    s = tts.synthesize(text[language], voice=language)
+    assert expected in {p.lstrip("ˈˌ") for p, _, _ in s.phonemes}, s.phonemes
+    gb = tts.synthesize("Hello, go home.", voice="en-gb")
+    gb_f3 = tts.synthesize("Hello, go home.", voice="en-gb+f3")  # a variant of a language
+    assert [p for p, _, _ in gb_f3.phonemes] == [p for p, _, _ in gb.phonemes]
+    assert not np.array_equal(gb_f3.samples[:4000], gb.samples[:4000])
+
+
+def test_language_switch_markers_are_not_phonemes():
+    # a German voice reads "my friend" with English rules: eSpeak sends "(en)" and "(de)"
+    # as phoneme events; they are no sound and must not become visemes
+    s = tts.synthesize("Ich sage: my friend.", voice="de")
+    labels = [p for p, _, _ in s.phonemes]
+    assert not any(p.startswith("(") for p in labels), labels
+    assert "aɪ" in labels  # the English diphthong of "my" is there
+    for (_, _, end), (_, start, _) in zip(s.phonemes, s.phonemes[1:], strict=False):
+        assert end == start
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")
+        tts.speech_to_track(s)
+
+
 def test_list_voices_has_the_tested_languages():
     languages = {lang for v in tts.list_voices() for lang in v.languages}
     assert {"en-us", "de", "fr"} <= languages
@@ -116,6 +155,11 @@ def test_text_without_speech_is_an_input_error():
 def test_unsupported_voice_names_the_listing_command():
     with pytest.raises(InputError, match=r"unsupported voice 'xx-nope'.*--list-voices"):
         tts.synthesize("hello", voice="xx-nope")
+    # eSpeak would accept an unknown variant silently and speak without it
+    with pytest.raises(InputError, match=r"unsupported voice 'en-us\+nonsense'"):
+        tts.synthesize("hello", voice="en-us+nonsense")
+    with pytest.raises(InputError, match=r"unsupported voice '\+f3'"):
+        tts.synthesize("hello", voice="+f3")
     # the engine still works afterwards, with the voice asked for
     assert tts.synthesize("hello", voice="en-us").duration_ms > 200
 

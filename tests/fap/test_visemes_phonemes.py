@@ -73,6 +73,10 @@ def test_examples_of_the_standard_viseme_table():
         ("espeak", ",e@", (11,)),
         ("espeak", "_:", (0,)),
         ("espeak", "E~", (11,)),
+        ("ipa", "(en)", (0,)),  # eSpeak's language-switch markers are no sound
+        ("ipa", "(en-us)", (0,)),
+        ("espeak", "(de)", (0,)),
+        ("ipa", "ɽ", (4,)),  # Japanese flap
     ],
 )
 def test_lookup(alphabet, symbol, expected):

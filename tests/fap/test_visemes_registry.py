@@ -17,7 +17,10 @@ from mpeg4face.fap.visemes import (
     get_reader,
     read_visemes,
     readers,
+    speech_span_ms,
     viseme_agreement,
+    viseme_sequence,
+    viseme_sequence_agreement,
 )
 
 BUILT_IN = {
@@ -210,6 +213,35 @@ def test_agreement():
     assert viseme_agreement(c, d, equivalent=[{4, 8}]) == 1.0
 
 
+def test_time_normalised_agreement_undoes_rate_and_delay():
+    # b says the same as a, twice as slowly and 100 ms later
+    a = VisemeTrack(segments=((0, 100, 1, "m"), (100, 200, 10, "a")))
+    b = VisemeTrack(segments=((100, 300, 1, "p"), (300, 500, 10, "a")), duration_ms=600)
+    assert viseme_agreement(a, b) == pytest.approx(100 / 600)  # only the trailing silence
+    assert viseme_agreement(a, b, normalise_time=True) == 1.0
+    assert speech_span_ms(b) == (100, 500)
+    # a pause inside the span is compared too: c is silent where a says "a"'s first half
+    c = VisemeTrack(segments=((0, 100, 1, "m"), (100, 150, 0, ""), (150, 200, 10, "a")))
+    assert viseme_agreement(a, c, normalise_time=True) == pytest.approx(0.75)
+    with pytest.raises(ValueError, match="has no speech"):
+        viseme_agreement(a, VisemeTrack(segments=((0, 100, 0, ""),)), normalise_time=True)
+
+
+def test_sequence_agreement():
+    a = VisemeTrack(
+        segments=((0, 50, 1, "m"), (50, 80, 1, "m"), (80, 90, 0, ""), (90, 99, 10, "a"))
+    )
+    assert viseme_sequence(a) == [1, 10]
+    t = VisemeTrack(segments=((0, 10, 4, "t"), (10, 20, 8, "n"), (20, 30, 10, "a")))
+    assert viseme_sequence(t) == [4, 8, 10]
+    assert viseme_sequence(t, equivalent=[{4, 8}]) == [4, 10]
+    # LCS of [1, 10, 4, 12] and [1, 4, 10, 12] is 3 long
+    x = VisemeTrack(segments=((0, 1, 1, ""), (1, 2, 10, ""), (2, 3, 4, ""), (3, 4, 12, "")))
+    y = VisemeTrack(segments=((0, 1, 1, ""), (1, 2, 4, ""), (2, 3, 10, ""), (3, 4, 12, "")))
+    assert viseme_sequence_agreement(x, y) == (3, 4, 4)
+    assert viseme_sequence_agreement(x, x) == (4, 4, 4)
+
+
 def test_espeak_and_polly_agreement_on_mary(shared_data):
     """The figure the benchmark reports: same sentence, two TTS engines."""
     a = read_visemes(shared_data / "visemes/espeak/espeak_en-us_mary_ipa.events.json")
@@ -220,3 +252,11 @@ def test_espeak_and_polly_agreement_on_mary(shared_data):
     assert strict == pytest.approx(524 / 1219)
     merged = viseme_agreement(a, b, equivalent=[{4, 8}])  # Polly's t = t d n l
     assert merged > strict + 0.15
+    # time-normalised: eSpeak speaks 0-1212 ms, Polly 6-1182 ms; 1212 samples of each span
+    assert viseme_agreement(a, b, normalise_time=True) == pytest.approx(517 / 1212)
+    assert viseme_agreement(a, b, normalise_time=True, equivalent=[{4, 8}]) == pytest.approx(
+        705 / 1212
+    )
+    # the viseme sequences mostly agree: 11 of eSpeak's 15 visemes pair up with Polly's 13
+    assert viseme_sequence_agreement(a, b) == (11, 15, 13)
+    assert viseme_sequence_agreement(a, b, equivalent=[{4, 8}]) == (12, 15, 13)

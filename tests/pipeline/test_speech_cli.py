@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import json
+import re
 
 import numpy as np
 import pytest
@@ -118,7 +119,6 @@ def test_speak_bad_input_writes_nothing(tmp_path, capsys, argv, message):
     rc, _, err = run(capsys, *[a.format(**subs) for a in argv])
     assert rc == 2
     assert err.startswith("error: ")
-    import re
 
     assert re.search(message, err), err
     assert not (tmp_path / "out").exists()
@@ -179,6 +179,43 @@ def test_visemes_to_fap_audio_sets_the_duration(shared_data, tmp_path, capsys):
     audio_ms = 1000 * info.frames / info.samplerate
     stream = read_fap(tmp_path / "l.fap")
     assert abs(stream.duration_ms - audio_ms) <= 1000 / 24
+
+
+@pytest.mark.parametrize(
+    "sub, wav, fps",
+    [
+        ("espeak/espeak_en-us_mary_ipa.events.json", "espeak/espeak_en-us_mary_ipa.wav", 25),
+        ("espeak/espeak_en-us_lame_ipa.events.json", "espeak/espeak_en-us_lame_ipa.wav", 30),
+        ("papagayo/scared.pgo", "papagayo/scared.wav", 24),
+        ("textgrid/praatio_mary.TextGrid", "textgrid/praatio_mary.wav", 25),
+        ("textgrid/praatio_sppas_output_bobby.TextGrid", "textgrid/praatio_bobby.wav", 60),
+    ],
+)
+def test_visemes_to_fap_audio_duration_on_real_pairs(shared_data, tmp_path, capsys, sub, wav, fps):
+    src, audio = shared_data / "visemes" / sub, shared_data / "visemes" / wav
+    out = tmp_path / "o.fap"
+    rc, _, _ = run(capsys, "visemes-to-fap", src, "--audio", audio, "--fps", fps, "-o", out)
+    assert rc == 0
+    info = soundfile.info(str(audio))
+    audio_ms = 1000 * info.frames / info.samplerate
+    stream = read_fap(out)
+    assert stream.fps == fps and abs(stream.duration_ms - audio_ms) <= 1000 / fps
+    assert stream.n_frames == round(round(audio_ms) * fps / 1000)
+
+
+def test_visemes_to_fap_audio_too_short_for_the_file(shared_data, tmp_path, capsys):
+    # the 4-s Papagayo file against the 1.2-s eSpeak recording: the wrong audio
+    src = shared_data / "visemes/papagayo/lame.pgo"
+    wav = shared_data / "visemes/espeak/espeak_en-us_mary_ipa.wav"
+    out = tmp_path / "x.fap"
+    rc, _, err = run(capsys, "visemes-to-fap", src, "--audio", wav, "-o", out)
+    assert rc == 2
+    assert re.search(
+        rf"error: {re.escape(str(src))}: viseme '\w+' starts at \d+ ms but the audio "
+        rf"{re.escape(str(wav))} lasts only 1219 ms; give the recording this file was made for",
+        err,
+    ), err
+    assert not out.exists() and list(tmp_path.iterdir()) == []
 
 
 def test_round_trip_speak_visemes_json(tmp_path, capsys):
