@@ -364,20 +364,21 @@ def read_feature_points_json(path: str | Path) -> dict:
     try:
         d = json.loads(path.read_text(encoding="utf-8"))
     except FileNotFoundError:
-        raise InputError(f"feature point file not found: {path}", path=path) from None
+        raise InputError("feature point file not found", path=path) from None
     except json.JSONDecodeError as e:
         raise InputError(
-            f"{path}: not valid JSON ({e.msg}); regenerate it with "
+            f"not valid JSON ({e.msg}); regenerate it with "
             "`python -m mpeg4face.assets.build_head`",
             path=path,
             line=e.lineno,
         ) from None
     if not isinstance(d, dict) or d.get("format") != FEATURE_POINTS_FORMAT:
-        raise InputError(f"{path}: not a feature point file (expected \"format\": "
+        raise InputError(f"not a feature point file (expected \"format\": "
                          f"\"{FEATURE_POINTS_FORMAT}\")", path=path)
     for key in ("parts", "feature_points"):
         if key not in d:
-            raise InputError(f"{path}: missing key {key!r}", path=path)
+            raise InputError(f"missing key {key!r}; regenerate it with "
+                             "`python -m mpeg4face.assets.build_head`", path=path)
     return d
 
 
@@ -473,7 +474,7 @@ def write_head_obj(head: HeadModel, path: str | Path, *, texture_name: str = "te
     return path
 
 
-_OBJ_NUM = re.compile(r"^[-+0-9.eE]+$")
+_OBJ_NUM = re.compile(r"^[-+]?(?:\d+\.?\d*|\.\d+)(?:[eE][-+]?\d+)?$")
 
 
 def _parse_obj(path: Path) -> tuple[list[dict], str | None]:
@@ -484,7 +485,10 @@ def _parse_obj(path: Path) -> tuple[list[dict], str | None]:
     try:
         text = path.read_text(encoding="utf-8")
     except FileNotFoundError:
-        raise InputError(f"head OBJ not found: {path}", path=path) from None
+        raise InputError("head OBJ not found", path=path) from None
+    except UnicodeDecodeError:
+        raise InputError("not a text OBJ file (not UTF-8); give the head.obj that mpeg4face "
+                         "wrote", path=path) from None
     nv = 0
     for lineno, raw in enumerate(text.splitlines(), start=1):
         line = raw.strip()
@@ -498,30 +502,33 @@ def _parse_obj(path: Path) -> tuple[list[dict], str | None]:
             cur = {"name": rest.strip(), "v": [], "c": [], "vt": [], "f": [], "start": nv}
             objects.append(cur)
         elif tag in ("v", "vt", "f") and cur is None:
-            raise InputError(f"{path}:{lineno}: '{tag}' before the first 'o' line; heads written "
+            raise InputError(f"'{tag}' before the first 'o' line; heads written "
                              "by mpeg4face name every part with 'o'", path=path, line=lineno)
         elif tag == "v":
             if len(fields) not in (3, 6) or not all(_OBJ_NUM.match(x) for x in fields):
-                raise InputError(f"{path}:{lineno}: bad vertex line {raw!r}; expected "
+                raise InputError(f"bad vertex line {raw!r}; expected "
                                  "'v x y z' or 'v x y z r g b'", path=path, line=lineno)
             cur["v"].append([float(x) for x in fields[:3]])
             if len(fields) == 6:
                 cur["c"].append([float(x) for x in fields[3:]])
             nv += 1
         elif tag == "vt":
-            if len(fields) < 2:
-                raise InputError(f"{path}:{lineno}: bad texture line {raw!r}", path=path,
+            if len(fields) < 2 or not all(_OBJ_NUM.match(x) for x in fields[:2]):
+                raise InputError(f"bad texture line {raw!r}; expected 'vt u v'", path=path,
                                  line=lineno)
             cur["vt"].append([float(fields[0]), float(fields[1])])
         elif tag == "f":
             try:
                 idx = [int(x.split("/")[0]) - 1 for x in fields]
             except ValueError:
-                raise InputError(f"{path}:{lineno}: bad face line {raw!r}", path=path,
-                                 line=lineno) from None
+                raise InputError(f"bad face line {raw!r}; expected 'f a/a b/b c/c' with "
+                                 "1-based vertex numbers", path=path, line=lineno) from None
             if len(idx) != 3:
-                raise InputError(f"{path}:{lineno}: only triangles are supported, got "
-                                 f"{len(idx)} corners", path=path, line=lineno)
+                raise InputError(f"only triangles are supported, got {len(idx)} corners; "
+                                 "triangulate the mesh", path=path, line=lineno)
+            if min(idx) < 0 or max(idx) >= nv:
+                raise InputError(f"face line {raw!r} names a vertex outside 1..{nv} (the "
+                                 "vertices defined so far)", path=path, line=lineno)
             cur["f"].append(idx)
     return objects, mtllib
 
@@ -536,11 +543,11 @@ def load_head_obj(path: str | Path, *, annotations: str | Path | None = None) ->
     path = Path(path)
     objects, mtllib = _parse_obj(path)
     if not objects:
-        raise InputError(f"{path}: no 'o' objects; not a head written by mpeg4face", path=path)
+        raise InputError("no 'o' objects; not a head written by mpeg4face", path=path)
     verts, faces, uvs = [], [], []
     for o in objects:
         if len(o["vt"]) != len(o["v"]):
-            raise InputError(f"{path}: part {o['name']!r} has {len(o['v'])} v but "
+            raise InputError(f"part {o['name']!r} has {len(o['v'])} v but "
                              f"{len(o['vt'])} vt lines; expected one vt per v", path=path)
         verts += o["v"]
         uvs += o["vt"]
@@ -557,12 +564,12 @@ def load_head_obj(path: str | Path, *, annotations: str | Path | None = None) ->
     names = [o["name"] for o in objects]
     ann_names = [p["name"] for p in ann["parts"]]
     if names != ann_names:
-        raise InputError(f"{path}: parts {names} do not match the annotation parts {ann_names}",
+        raise InputError(f"parts {names} do not match the annotation parts {ann_names}",
                          path=path)
     model = _model_from_annotations(ann, vertices, f, uv=np.array(uvs, dtype=np.float64))
     for o, p in zip(objects, model.parts, strict=True):
         if len(o["v"]) != p.vertex_count or len(o["f"]) != p.face_count:
-            raise InputError(f"{path}: part {p.name!r} has {len(o['v'])} vertices and "
+            raise InputError(f"part {p.name!r} has {len(o['v'])} vertices and "
                              f"{len(o['f'])} faces; the annotations expect {p.vertex_count} and "
                              f"{p.face_count}", path=path)
     colors = _vertex_colors_from(model, objects)
@@ -599,7 +606,8 @@ def _texture_from_mtl(mtl: Path) -> np.ndarray | None:
 
             img = cv2.imread(str(mtl.with_name(name)), cv2.IMREAD_COLOR)
             if img is None:
-                raise InputError(f"{mtl}: texture {name!r} cannot be read", path=mtl)
+                raise InputError(f"texture {name!r} cannot be read; put the image beside the MTL or "
+                                 "remove its map_Kd line", path=mtl)
             return np.ascontiguousarray(img[:, :, ::-1])
     return None
 

@@ -483,6 +483,13 @@ def test_obj_and_glb_load_to_identical_vertices(head):
     glob_glb = np.concatenate([glb.geometry[n].vertices for n in head.part_names])
     assert np.array_equal(glob_obj, glob_glb)
     assert np.array_equal(glob_obj, head.vertices)
+    # both files carry the same neutral skin-coloured material (a light warm tone: r > g > b)
+    skin_obj = np.asarray(obj.geometry["skin"].visual.material.main_color[:3], dtype=int)
+    skin_glb = np.asarray(glb.geometry["skin"].visual.material.baseColorFactor[:3], dtype=int)
+    assert np.array_equal(skin_obj, skin_glb)
+    assert np.array_equal(skin_obj, np.round(np.array(head.part("skin").color[:3]) * 255))
+    r, g, b = skin_obj
+    assert r > g > b and 150 < g < 220 and r - b > 40
 
 
 def test_uv_cylindrical_seam_at_back(head):
@@ -557,26 +564,59 @@ def _write(tmp_path: Path, text: str) -> Path:
 
 
 def test_load_head_obj_errors(tmp_path):
-    with pytest.raises(InputError, match="head OBJ not found"):
-        load_head_obj(tmp_path / "missing.obj")
-    with pytest.raises(InputError, match=r"bad.obj:1: 'v' before the first 'o' line"):
+    missing = tmp_path / "missing.obj"
+    with pytest.raises(InputError, match="head OBJ not found") as info:
+        load_head_obj(missing)
+    # the location is said once, by InputError itself
+    assert str(info.value) == f"{missing}: head OBJ not found"
+    with pytest.raises(InputError, match=r"bad.obj:1: 'v' before the first 'o' line") as info:
         load_head_obj(_write(tmp_path, "v 0 0 0\n"))
+    assert str(info.value).count("bad.obj") == 1 and info.value.line == 1
     with pytest.raises(InputError, match=r"bad.obj:2: bad vertex line"):
         load_head_obj(_write(tmp_path, "o skin\nv 0 zero 0\n"))
-    with pytest.raises(InputError, match=r"bad.obj:3: only triangles are supported"):
+    with pytest.raises(InputError, match=r"bad.obj:2: bad vertex line 'v 1 2 e'"):
+        load_head_obj(_write(tmp_path, "o skin\nv 1 2 e\n"))
+    with pytest.raises(InputError, match=r"bad.obj:3: bad texture line 'vt u 0'; expected"):
+        load_head_obj(_write(tmp_path, "o skin\nv 0 0 0\nvt u 0\n"))
+    with pytest.raises(InputError, match=r"bad.obj:3: bad face line 'f a b c'; expected"):
+        load_head_obj(_write(tmp_path, "o skin\nv 0 0 0\nf a b c\n"))
+    with pytest.raises(InputError, match=r"bad.obj:3: only triangles are supported, got 4"):
         load_head_obj(_write(tmp_path, "o skin\nv 0 0 0\nf 1/1 1/1 1/1 1/1\n"))
-    with pytest.raises(InputError, match="has 1 v but 0 vt lines"):
+    with pytest.raises(InputError, match=r"bad.obj:4: face line 'f 1 2 3' names a vertex "
+                       r"outside 1\.\.2"):
+        load_head_obj(_write(tmp_path, "o skin\nv 0 0 0\nv 1 0 0\nf 1 2 3\n"))
+    with pytest.raises(InputError, match=r"bad.obj: part 'skin' has 1 v but 0 vt lines"):
         load_head_obj(_write(tmp_path, "o skin\nv 0 0 0\n"))
+    with pytest.raises(InputError, match=r"bad.obj: no 'o' objects"):
+        load_head_obj(_write(tmp_path, "# empty\n"))
+    binary = tmp_path / "binary.obj"
+    binary.write_bytes(b"\xff\xfe\x00o skin")
+    with pytest.raises(InputError, match=r"binary.obj: not a text OBJ file"):
+        load_head_obj(binary)
     with pytest.raises(InputError, match="do not match the annotation parts"):
         load_head_obj(_write(tmp_path, "o skin\nv 0 0 0\nvt 0 0\nf 1/1 1/1 1/1\n"),
                       annotations=generic_head_dir() / "feature_points.json")
     bad_json = tmp_path / "fp.json"
     bad_json.write_text("{")
-    with pytest.raises(InputError, match="not valid JSON"):
+    with pytest.raises(InputError, match=r"fp.json:1: not valid JSON"):
         load_head_obj(_write(tmp_path, "o skin\nv 0 0 0\nvt 0 0\n"), annotations=bad_json)
     bad_json.write_text("{}")
-    with pytest.raises(InputError, match="not a feature point file"):
+    with pytest.raises(InputError, match=r"fp.json: not a feature point file") as info:
         load_head_obj(_write(tmp_path, "o skin\nv 0 0 0\nvt 0 0\n"), annotations=bad_json)
+    assert str(info.value).count("fp.json") == 1
+    with pytest.raises(InputError, match=r"nope.json: feature point file not found"):
+        load_head_obj(_write(tmp_path, "o skin\nv 0 0 0\nvt 0 0\n"),
+                      annotations=tmp_path / "nope.json")
+
+
+def test_head_info_rejects_a_bad_obj(tmp_path, capsys):
+    from mpeg4face.pipeline.cli import main
+
+    bad = _write(tmp_path, "v 0 0 0\n")
+    assert main(["head", "info", str(bad)]) == 2
+    err = capsys.readouterr().err
+    assert f"{bad}:1: 'v' before the first 'o' line" in err
+    assert err.count(str(bad)) == 1
 
 
 # ---------------------------------------------------------------------------------------------

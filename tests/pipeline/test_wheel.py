@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import json
 import subprocess
 import sys
 import venv
@@ -11,6 +12,43 @@ import pytest
 
 REPO = Path(__file__).resolve().parents[2]
 GENERIC_NAMES = ("fap", "adapt", "render", "assets", "pipeline", "tests", "bench", "examples")
+SUBPACKAGES = ("fap", "adapt", "render", "assets", "pipeline")
+
+#: Run in a subprocess outside the repository (so the working directory is not on sys.path):
+#: where each generic name and each mpeg4face subpackage is found.
+_WHERE = """
+import importlib.util, json, sys
+names = json.loads(sys.argv[1])
+out = {}
+for name in names:
+    spec = importlib.util.find_spec(name)
+    out[name] = None if spec is None else (spec.origin or list(spec.submodule_search_locations))
+print(json.dumps(out))
+"""
+
+
+def _where(python: Path | str, names: list[str], cwd: Path) -> dict:
+    result = subprocess.run([str(python), "-c", _WHERE, json.dumps(names)], check=True,
+                            capture_output=True, text=True, cwd=cwd)
+    return json.loads(result.stdout)
+
+
+def _repo_modules() -> set[str]:
+    """Every module of the shipped subpackages, relative to the package root."""
+    return {str(p.relative_to(REPO)) for sub in SUBPACKAGES for p in (REPO / sub).rglob("*.py")
+            if "__pycache__" not in p.parts}
+
+
+def test_editable_install_exposes_only_mpeg4face(tmp_path):
+    """The development install maps the repository to `mpeg4face` only: from outside the
+    repository `import render` (etc.) does not find our folders, `mpeg4face.render` does."""
+    found = _where(sys.executable, [*GENERIC_NAMES, *(f"mpeg4face.{s}" for s in SUBPACKAGES)],
+                   tmp_path)
+    for name in GENERIC_NAMES:
+        origin = found[name]
+        assert origin is None or str(REPO) not in str(origin), f"{name} resolves to {origin}"
+    for sub in SUBPACKAGES:
+        assert found[f"mpeg4face.{sub}"] == str(REPO / sub / "__init__.py")
 
 
 @pytest.mark.slow
@@ -33,12 +71,29 @@ def test_wheel_installs_and_runs(tmp_path):
         check=True, capture_output=True, text=True).stdout.strip())
     for name in GENERIC_NAMES:
         assert not (site / name).exists(), f"{name} landed in site-packages"
-    assert (site / "mpeg4face" / "fap" / "standard.py").is_file()
-    assert (site / "mpeg4face" / "assets" / "generic_head" / "head.obj").is_file()
+    top_level = list(site.glob("mpeg4face-*.dist-info/top_level.txt"))
+    assert [p.read_text().split() for p in top_level] == [["mpeg4face"]]
+    # every module of every subpackage ships (a new subpackage missing from pyproject fails)
+    installed = {str(p.relative_to(site / "mpeg4face")) for sub in SUBPACKAGES
+                 for p in (site / "mpeg4face" / sub).rglob("*.py")}
+    assert installed == _repo_modules()
+    for name in ("head.obj", "head.mtl", "head.glb", "feature_points.json", "fat.json"):
+        assert (site / "mpeg4face" / "assets" / "generic_head" / name).is_file(), name
+    data = sorted(p.name for p in (REPO / "fap" / "data").glob("*.json"))
+    assert data and sorted(p.name for p in (site / "mpeg4face" / "fap" / "data").glob(
+        "*.json")) == data
     exe = env_dir / "bin" / "mpeg4face"
     out = subprocess.run([str(exe), "--help"], check=True, capture_output=True, text=True,
                          cwd=tmp_path)
     assert "head" in out.stdout
     out = subprocess.run([str(exe), "head", "info", "--json"], check=True, capture_output=True,
                          text=True, cwd=tmp_path)
-    assert '"ES0"' in out.stdout
+    report = json.loads(out.stdout)
+    assert report["parts"][0]["name"] == "skin" and 800 <= report["parts"][0]["vertices"] <= 1000
+    assert report["fapu_mm"]["ES0"] > 50
+    out = subprocess.run([str(exe), "head", "info"], check=True, capture_output=True,
+                         text=True, cwd=tmp_path)
+    assert "MW0" in out.stdout
+    found = _where(py, [*GENERIC_NAMES, "mpeg4face.render"], tmp_path)
+    assert all(found[name] is None for name in GENERIC_NAMES), found
+    assert found["mpeg4face.render"] == str(site / "mpeg4face" / "render" / "__init__.py")
