@@ -18,13 +18,18 @@ fall-off, raised cosine as Xface, with FaceDefMesh intervals where a path is not
   Upper-lip FAPs are masked to the upper lip, lower-lip FAPs to the lower lip and chin: an
   upper-lip FAP moves no lower-lip vertex and vice versa. Corner and stretch FAPs move both.
 - **Jaw** (3, 14, 15): FAP 3 is a rotation about the jaw axis (pivots ``jaw_l``/``jaw_r``, the
-  temporomandibular joints) with the condyle's forward-down glide, calibrated on each head so
-  that open_jaw 400 moves FP 2.1 down by exactly 400 MNS (within a few per cent over the usual
-  range). Weights: 1 for the lower teeth and the lower half of the mouth cavity; on the skin
-  they rise from 0 at the border with the cheeks and the upper lip (raised cosine of the
-  geodesic distance) and fade into the neck. Lower-lip weights are scaled so that the lower
-  lip drops as much as the chin (the lower lip "rides on the jaw one to one", the convention
-  of the viseme targets). FAPs 14 and 15 translate the same weighted group.
+  temporomandibular joints, just in front of and below the ears) with the condyle's
+  forward-down glide, calibrated on each head so that open_jaw 400 moves FP 2.1 down by exactly
+  400 MNS (within a few per cent over the usual range). The glide models the real joint, whose
+  opening is a hinge rotation plus a forward slide of the condyle; here it stays secondary: at
+  open_jaw 400 the jaw turns 6.7 degrees, the axis glides 3.4 mm and the chin travels 12.3 mm
+  along its arc (tests/assets/test_build_fat.py checks that the rigid jaw moves by exactly the
+  rotation, and that the glide stays under a third of the chin's travel). Weights: 1 for the
+  lower teeth and the lower half of the mouth cavity; on the skin they rise from 0 at the
+  border with the cheeks and the upper lip (raised cosine of the geodesic distance) and fade
+  into the neck. Lower-lip weights are scaled so that the lower lip drops as much as the chin
+  (the lower lip "rides on the jaw one to one", the convention of the viseme targets). FAPs 14
+  and 15 translate the same weighted group.
 - **Eyelids** (19-22): each upper-lid row vertex travels over the eyeball to the lower-lid
   vertex below it, in two FaceDefMesh intervals (0-512-1024, through a mid point on the
   eyeball's sphere); beyond 1024 it stays closed. The lower lid travels the same path

@@ -606,8 +606,8 @@ def _texture_from_mtl(mtl: Path) -> np.ndarray | None:
 
             img = cv2.imread(str(mtl.with_name(name)), cv2.IMREAD_COLOR)
             if img is None:
-                raise InputError(f"texture {name!r} cannot be read; put the image beside the MTL or "
-                                 "remove its map_Kd line", path=mtl)
+                raise InputError(f"texture {name!r} cannot be read; put the image beside "
+                                 "the MTL or remove its map_Kd line", path=mtl)
             return np.ascontiguousarray(img[:, :, ::-1])
     return None
 

@@ -60,7 +60,9 @@ with the normative blends (viseme ``v1 b/63 + v2 (1 - b/63)``, expression
 Computation: :class:`HeadDeformer` binds a table to one head (neutral vertices, FAPU, pivots).
 The mesh entries form one sparse matrix (3n x sum of intervals); a frame's coefficient vector
 holds, per interval, the clipped amount of the FAP value times the head's FAPU, so the summed
-displacements of a batch are one sparse product. Rotations are batched 3 x 3 products.
+displacements of a batch are one sparse product. The rotation matrices of all the active
+rotation FAPs of a chunk come from one vectorised Rodrigues evaluation; each group's
+vertices are then one batched 3 x 3 product.
 Frames go in chunks of :data:`CHUNK_FRAMES`; pass ``out=`` to avoid allocating. :func:`deform`
 is the one-shot form. Use :attr:`FaceAnimationTable.supported_faps` and
 :attr:`FaceAnimationTable.unsupported_faps` (FAP -> reason) to report what a head can do.
@@ -382,6 +384,9 @@ def _unit_vector(fapu: FAPU, names: tuple[str, ...]) -> np.ndarray:
     return np.array([cache[n] for n in names], dtype=np.float64)
 
 
+_EYE3 = np.eye(3)
+
+
 def _skew(a: np.ndarray) -> np.ndarray:
     return np.array([[0.0, -a[2], a[1]], [a[2], 0.0, -a[0]], [-a[1], a[0], 0.0]])
 
@@ -480,11 +485,11 @@ class _Group:
     weights3: np.ndarray  # (3m,) the weights repeated per coordinate
     skew: np.ndarray  # (r, 3, 3) cross-product matrices of the axes
     skew2: np.ndarray  # (r, 3, 3) their squares
-    eye3: np.ndarray  # (1, 3, 3) identity
     columns: np.ndarray  # (r,) FAP columns (0-based) of the rotations, first applied first
     axes: np.ndarray  # (r, 3)
     rates: np.ndarray  # (r,) radians per FAP value (FAPU folded in)
     glides: np.ndarray  # (r, 3) mm per radian
+    glide: bool  # any glide at all (the jaw); plain rotations skip the shift
 
 
 class HeadDeformer:
@@ -522,8 +527,14 @@ class HeadDeformer:
                 members[t.group] = []
             members[t.group].append(t)
         self._members = [members[g] for g in order]
-        self._member_cols = [[t.fap - 1 for t in m] for m in self._members]
+        # the FAP columns of every rotation, group after group, and each group's run in it:
+        # one gather + one reduction per chunk tells which groups are active
+        cols = [t.fap - 1 for m in self._members for t in m]
+        self._rotation_cols = np.array(cols, dtype=np.int64)
+        bounds = np.cumsum([0] + [len(m) for m in self._members]).tolist()
+        self._member_runs = list(zip(bounds[:-1], bounds[1:], strict=True))
         self._bound: dict[str, _Group] = {}
+        self._fused: dict[tuple[str, ...], tuple] = {}
         self._unidirectional = np.array([bool(f.fapu) and not f.bidirectional for f in FAPS])
 
     def _group(self, entries: list[TransformEntry]) -> _Group:
@@ -551,11 +562,11 @@ class HeadDeformer:
             weights3=np.repeat(first.weights, 3),
             skew=skews,
             skew2=skews @ skews,
-            eye3=np.eye(3)[None],
             columns=np.array([t.fap - 1 for t in entries], dtype=np.int64),
             axes=np.array([t.axis for t in entries]),
             rates=np.array(rates, dtype=np.float64),
             glides=np.array(glides, dtype=np.float64).reshape(-1, 3),
+            glide=bool(np.any(glides)),
         )
         self._bound[first.group] = group
         return group
@@ -583,21 +594,26 @@ class HeadDeformer:
         for start in range(0, f, CHUNK_FRAMES):
             chunk = vals[start:start + CHUNK_FRAMES]
             block = out[start:start + CHUNK_FRAMES]
-            active = [self._group(e) for e, cols in zip(self._members, self._member_cols,
-                                                          strict=True) if np.any(chunk[:, cols])]
+            if self._rotation_cols.size:
+                used = np.any(chunk[:, self._rotation_cols], axis=0).tolist()
+                active = [self._group(e) for e, (lo, hi) in zip(self._members, self._member_runs,
+                                                                strict=True) if any(used[lo:hi])]
+            else:
+                active = []
             last = active[-1] if active and active[-1].whole else None
             if last is not None:  # build the frame in a scratch buffer, rotate into ``block``
                 if scratch is None:
                     scratch = np.empty((min(f, CHUNK_FRAMES), n, 3))
                 work = scratch[: block.shape[0]]
-                active = active[:-1]
             else:
                 work = block
             self._translate_into(chunk, work)
-            for group in active:
-                self._apply(work, group, chunk)
-            if last is not None:
-                self._apply(work, last, chunk, dest=block)
+            motions = self._motions(chunk, active) if active else []
+            for group, (rot_t, offset) in zip(active, motions, strict=True):
+                if group is last:
+                    self._apply(work, group, rot_t, offset, dest=block)
+                else:
+                    self._apply(work, group, rot_t, offset)
         return out[0] if single else out
 
     def translate(self, vals: np.ndarray) -> np.ndarray:
@@ -620,24 +636,49 @@ class HeadDeformer:
         coeff = (np.clip(p, comp.lo, comp.hi) - comp.zero_offset) * self._unit
         flat[:, comp.rows] += (comp.touched @ coeff.T).T
 
+    def _motions(
+        self, vals: np.ndarray, groups: list[_Group]
+    ) -> list[tuple[np.ndarray, np.ndarray]]:
+        """(R^T (f, 3, 3), offset (f, 3)) of each group for (f, 68) ``vals``.
+
+        The rotation matrices of all the groups' FAPs come from one vectorised Rodrigues
+        evaluation (one sin, one cos, one broadcast), then each group composes its own:
+        ``R^T = R_first^T @ ... @ R_last^T`` and ``p' = p R^T + (c - c R^T + shift)``.
+        """
+        key = tuple(g.name for g in groups)
+        fused = self._fused.get(key)
+        if fused is None:
+            runs = np.cumsum([0] + [g.columns.size for g in groups]).tolist()
+            fused = self._fused[key] = (
+                np.concatenate([g.columns for g in groups]),
+                np.concatenate([g.rates for g in groups]),
+                np.concatenate([g.skew for g in groups])[None],
+                np.concatenate([g.skew2 for g in groups])[None],
+                list(zip(runs[:-1], runs[1:], strict=True)),
+            )
+        columns, rates, skew, skew2, runs = fused
+        angles = vals[:, columns] * rates  # (f, R)
+        # Rodrigues, transposed: R^T = I - sin K + (1 - cos) K^2 (K skew, K^2 symmetric)
+        r_t = skew2 * (1.0 - np.cos(angles))[:, :, None, None]
+        r_t -= skew * np.sin(angles)[:, :, None, None]
+        r_t += _EYE3
+        out = []
+        for group, (lo, hi) in zip(groups, runs, strict=True):
+            rot_t = r_t[:, lo]
+            for j in range(lo + 1, hi):
+                rot_t = rot_t @ r_t[:, j]
+            offset = group.centre - group.centre @ rot_t  # (f, 3)
+            if group.glide:
+                offset += angles[:, lo:hi] @ group.glides  # the shift, (f, 3)
+            out.append((rot_t, offset))
+        return out
+
     @staticmethod
-    def _apply(work: np.ndarray, group: _Group, vals: np.ndarray,
+    def _apply(work: np.ndarray, group: _Group, rot_t: np.ndarray, offset: np.ndarray,
                dest: np.ndarray | None = None) -> None:
-        """Rotate ``group`` of ``work`` (f, n, 3) in place, or (whole groups) into ``dest``."""
-        f = vals.shape[0]
-        angles = vals[:, group.columns] * group.rates  # (f, r)
-        rot_t = None  # transposed rotation R^T = R_first^T @ ... @ R_last^T
-        sin = np.sin(angles)
-        vers = 1.0 - np.cos(angles)
-        for j in range(group.columns.size):
-            # Rodrigues: R^T = I - sin K + (1 - cos) K^2 (K skew, K^2 symmetric)
-            r_t = group.eye3 - sin[:, j, None, None] * group.skew[j] \
-                + vers[:, j, None, None] * group.skew2[j]
-            rot_t = r_t if rot_t is None else rot_t @ r_t
-        shift = angles @ group.glides  # (f, 3)
-        c = group.centre
-        # p' = R (p - c) + c + shift = p R^T + (c - c R^T + shift)
-        offset = c - c @ rot_t + shift  # (f, 3)
+        """Move ``group`` of ``work`` (f, n, 3) by ``p R^T + offset`` in place, or (whole
+        groups) into ``dest``."""
+        f = rot_t.shape[0]
         if group.whole or group.span is not None:
             view = work if group.whole else work[:, group.span]
             target = view if dest is None else dest

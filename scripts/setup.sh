@@ -8,6 +8,12 @@ cd "$(dirname "$0")/.."
 bash scripts/install-system-deps.sh
 
 PYTHON=${PYTHON:-python3}
+if ! "$PYTHON" -c 'import sys; sys.exit(sys.version_info < (3, 11))'; then
+  echo "setup: mpeg4face needs Python 3.11 or newer; $PYTHON is $("$PYTHON" -V 2>&1)." >&2
+  echo "  Install a newer one (e.g. Ubuntu 22.04: apt-get install python3.11 python3.11-venv)" >&2
+  echo "  and run: PYTHON=python3.11 bash scripts/setup.sh" >&2
+  exit 1
+fi
 if [ ! -x .venv/bin/python ]; then
   "$PYTHON" -m venv .venv
 fi

@@ -9,6 +9,7 @@ import warnings
 from pathlib import Path
 
 import numpy as np
+from mpeg4face.assets.head import load_generic_fat
 from mpeg4face.fap.atomic import atomic_path
 from mpeg4face.fap.errors import InputError
 from mpeg4face.fap.fapfile import DIALECTS, FAPFileWarning, read_fap, read_fap_header, write_fap
@@ -108,7 +109,10 @@ def fap_report(path: Path) -> dict:
         "expression": None,
         "notes": [],
         "warnings": list(messages),
+        "unsupported_on_generic_head": [],
     }
+    # FAPs that move in the file but that the generic head's FAT cannot realise (no tongue...)
+    unsupported = load_generic_fat().unsupported_faps
     if header.version == "2.0":
         report["notes"].append(
             "version 2.0: VREng divides the values of 2.0 files by 20 when it plays them; "
@@ -132,19 +136,24 @@ def fap_report(path: Path) -> dict:
                 "frames": count,
                 "min": lo,
                 "max": hi,
-                "usual_range": [-usual, usual],
+                "usual_range": [d.usual_min, d.usual_max],
             }
         )
         extreme = lo if abs(lo) > abs(hi) else hi
         if abs(extreme) > usual:
+            shown = f"±{usual}" if d.bidirectional else f"0..{usual}"
             report["warnings"].append(
                 f"FAP {d.number} {d.name} reaches {extreme} {d.fapu}, beyond the usual range "
-                f"±{usual} (coder range {d.range_intra} × quant step {d.quant_step}); check "
+                f"{shown} (coder range {d.range_intra} × quant step {d.quant_step}); check "
                 "the units (e.g. degrees or radians where 1e-5 rad is expected)"
             )
         if not d.bidirectional and lo < 0:
             report["warnings"].append(
                 f"FAP {d.number} {d.name} is unidirectional but goes down to {lo}"
+            )
+        if (lo or hi) and d.number in unsupported:
+            report["unsupported_on_generic_head"].append(
+                {"number": d.number, "name": d.name, "reason": unsupported[d.number]}
             )
     for key, column, fields in (
         ("viseme", 0, _VISEME_RANGES),
@@ -191,6 +200,10 @@ def _info_text(r: dict) -> str:
                 f"  {f['number']:>3} {f['name']:<22} {f['fapu']:<5} {f['frames']:>7} "
                 f"{f['min']:>8} {f['max']:>8}"
             )
+    if r["unsupported_on_generic_head"]:
+        lines.append("not realised by the generic head (ignored when it plays this file):")
+        lines.extend(f"  {u['number']:>3} {u['name']:<22} {u['reason']}"
+                     for u in r["unsupported_on_generic_head"])
     if r["warnings"]:
         lines.append(f"warnings ({len(r['warnings'])}):")
         lines.extend(f"  {w}" for w in r["warnings"])

@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import argparse
 import sys
+from pathlib import Path
 
 from mpeg4face.fap.errors import InputError
 from mpeg4face.pipeline.output import add_json_flag, emit
@@ -47,13 +48,20 @@ def run(args: argparse.Namespace) -> int:
 
     if not 16 <= args.size <= 8192:
         raise InputError(f"--size {args.size} is out of range; give 16..8192 pixels")
+    out = Path(args.out)
+    if out.exists() and not out.is_dir():
+        raise InputError("is a file, not a folder; give -o a folder (it is created if missing)",
+                         path=out)
     head = load_generic_head()
     try:
-        written = write_head_views(head, args.out, labelled=not args.no_labels, size=args.size,
+        written = write_head_views(head, out, labelled=not args.no_labels, size=args.size,
                                    backend=args.backend, msaa=not args.no_msaa)
     except RenderBackendError as error:
         sys.stderr.write(f"error: {error}\n")
         return 1
+    except OSError as error:
+        raise InputError(f"cannot write the views there ({error.strerror or error}); give -o a "
+                         "writable folder", path=out) from None
     report = {
         "out": str(args.out),
         "size": written.size,

@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import warnings
+
 import numpy as np
 import pytest
 from mpeg4face.assets.build_fat import build_fat, fat_path, main
@@ -148,6 +150,55 @@ def test_open_jaw_is_a_rotation_with_calibrated_chin_drop(head, fat, deformer):
     np.testing.assert_array_equal(deformer(_values(f3=-200)), head.vertices)
 
 
+def test_open_jaw_rotation_dominates_its_glide(head, fat, deformer):
+    """FAP 3 is a rotation about the jaw axis near the ears with a small glide of that axis
+    (the condyle slides forward-down, as the real TMJ does), not a translation: the rigid jaw
+    parts are moved by exactly R(theta) about x, and at every usual value the glide is under a
+    third of the chin's travel (measured: 3.4 mm of 12.3 mm at open_jaw 400)."""
+    fapu = head.fapu()
+    jaw = fat.transforms_of(3)[0]
+    centre = 0.5 * (head.pivots["jaw_l"] + head.pivots["jaw_r"])
+    # the axis (along x, through both joints) passes near the ears: seen from the side, within
+    # 15 mm of each ear's centre (measured 12.7 mm: just in front of and below it)
+    np.testing.assert_allclose(jaw.axis, [1, 0, 0])
+    for side, ear in (("jaw_l", "ear_l"), ("jaw_r", "ear_r")):
+        ear_centre = head.vertices[head.region(ear)].mean(axis=0)
+        assert np.linalg.norm((head.pivots[side] - ear_centre)[1:]) < 15.0
+    rigid = jaw.coord_index[jaw.weights == 1]  # lower teeth, lower cavity, chin
+    teeth = head.part("teeth_lower")
+    assert np.isin(np.arange(teeth.vertex_start, teeth.vertex_stop), rigid).all()
+    chin = head.feature_points["2.1"]
+    assert chin in rigid
+    rate = effective_angle_per_unit(jaw, head.vertices, fapu, head.pivots)
+    for value in (100, 400, 1000):
+        out = deformer(_values(f3=value))
+        theta = value * fapu.mns * rate
+        # the best rigid motion of the rigid jaw (Kabsch) is a rotation by theta about +x
+        p0 = head.vertices[rigid] - head.vertices[rigid].mean(axis=0)
+        p1 = out[rigid] - out[rigid].mean(axis=0)
+        u, _, vt = np.linalg.svd(p0.T @ p1)
+        rot = (u @ vt).T
+        c, s = np.cos(theta), np.sin(theta)
+        np.testing.assert_allclose(rot, [[1, 0, 0], [0, c, -s], [0, s, c]], atol=1e-9)
+        assert theta > 0 and np.degrees(theta) == pytest.approx(value / 60.1, rel=0.05)
+        # rotation part vs glide part of the chin's motion
+        glide = theta * jaw.glide * fapu.mns0
+        travel = np.linalg.norm(out[chin] - head.vertices[chin])
+        assert np.linalg.norm(glide) < travel / 3.0, value
+        if value == 400:
+            assert travel == pytest.approx(12.32, abs=0.05)
+            assert np.linalg.norm(glide) == pytest.approx(3.39, abs=0.05)
+        # a translation would move every rigid vertex alike; the rotation moves each by
+        # theta times its distance from the axis (to first order): far (chin) > near (molars)
+        d = np.linalg.norm(out[rigid] - head.vertices[rigid], axis=1)
+        arm = np.linalg.norm((head.vertices[rigid] - centre)[:, 1:], axis=1)
+        assert np.corrcoef(arm, d)[0, 1] > 0.9
+        assert d.max() / d.min() > 1.3
+        # without the glide, each rigid vertex travels the chord 2 r sin(theta / 2) exactly
+        chord = np.linalg.norm(out[rigid] - glide - head.vertices[rigid], axis=1)
+        np.testing.assert_allclose(chord, 2 * arm * np.sin(theta / 2), rtol=1e-9)
+
+
 @pytest.mark.parametrize("side", ["l", "r"])
 def test_eyelids_close_fully(head, deformer, side):
     up_fap, lo_fap = (19, 21) if side == "l" else (20, 22)
@@ -265,6 +316,51 @@ def test_the_same_table_drives_an_adapted_head_proportionally(head, fat):
     da = ada(stretch)[corner] - adapted.vertices[corner]
     assert da[0] / dg[0] == pytest.approx(fapu_a.mw / fapu_g.mw)
     chin = head.feature_points["2.1"]
+    drop = adapted.vertices[chin, 1] - ada(_values(f3=400))[chin, 1]
+    assert drop == pytest.approx(400 * fapu_a.mns, rel=1e-6)
+
+
+@pytest.mark.data
+def test_the_same_table_drives_a_real_adaptation(shared_data, head, fat):
+    """The generic head adapted (camera + RBF, mpeg4face.adapt) to the frontal AFLW photo
+    image00050 and its 68 points: a stream moves exactly the same vertices on both heads, lip
+    corners move by value * MW of each head, and the chin drops by value * MNS of each head."""
+    from mpeg4face.adapt.adaptation import adapt_head
+    from mpeg4face.adapt.formats import read_feature_points
+    from mpeg4face.adapt.photo import read_photo
+
+    folder = shared_data / "faces" / "aflw2000"
+    photo = read_photo(folder / "image00050.jpg")
+    points = read_feature_points(folder / "image00050_pt3d68_xy.pts")
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore", UserWarning)  # the photo's small pitch is reported
+        adapted = adapt_head(head, photo, points, texture=False).head
+    assert adapted.vertices.shape == head.vertices.shape
+    assert not np.allclose(adapted.vertices, head.vertices, atol=1.0)
+    fapu_g, fapu_a = head.fapu(), adapted.fapu()
+    assert fapu_a.mw0 / fapu_g.mw0 == pytest.approx(1.217, abs=0.01)  # a wider mouth
+    gen = HeadDeformer(head.vertices, fapu_g, fat, pivots=head.pivots)
+    ada = HeadDeformer(adapted.vertices, fapu_a, fat, pivots=adapted.pivots)
+    rng = np.random.default_rng(11)
+    stream = np.zeros((8, 68))
+    for number in fat.supported_faps:
+        f = FAPS[number - 1]
+        stream[:, number - 1] = rng.uniform(0.02, 0.2, size=8) * f.usual_max
+    stream[:4, 47:50] = 0  # frames without and with head rotation
+    for frame in stream:
+        a = np.flatnonzero(np.linalg.norm(gen(frame) - head.vertices, axis=1) > 1e-9)
+        b = np.flatnonzero(np.linalg.norm(ada(frame) - adapted.vertices, axis=1) > 1e-9)
+        np.testing.assert_array_equal(a, b)
+    for number in (12, 31, 61, 65):  # single FAPs: the vertex sets of their zones
+        v = _values(**{f"f{number}": 100})
+        np.testing.assert_array_equal(_moved(gen, head, v), _moved(ada, adapted, v))
+    fp = head.feature_points
+    for corner, faps in (("8.3", dict(f6=100, f53=100)), ("8.4", dict(f7=100, f54=100))):
+        dg = gen(_values(**faps))[fp[corner]] - head.vertices[fp[corner]]
+        da = ada(_values(**faps))[fp[corner]] - adapted.vertices[fp[corner]]
+        np.testing.assert_allclose(np.abs(dg[0]), 100 * fapu_g.mw, rtol=1e-9)
+        assert da[0] / dg[0] == pytest.approx(fapu_a.mw / fapu_g.mw, rel=1e-9)
+    chin = fp["2.1"]
     drop = adapted.vertices[chin, 1] - ada(_values(f3=400))[chin, 1]
     assert drop == pytest.approx(400 * fapu_a.mns, rel=1e-6)
 

@@ -23,6 +23,9 @@ from scipy.spatial import cKDTree
 #: to. The ear rim is the only place the table is loose: the table puts the lateral-most helix at
 #: x = 92 and the back of the ear (postaurale) at x = 82 at the same height, which one rim
 #: cannot do; our postaurale sits at x = 88 on the rim.
+#: Eye corners use the MPEG-4 numbering (3.7/3.12 outer, 3.11/3.8 inner, left/right), not the
+#: facts table's labels (it writes "en 3.11 / 3.12" and "ex 3.7 / 3.8"); the coordinates are
+#: the table's.
 FACTS = {
     "11.4": ((0, 129, 5), 3.0),
     "11.6": ((0, 28, -107), 3.0),
@@ -56,6 +59,19 @@ FACTS = {
     "10.6": ((-78, -26, -8), 3.0),
     "10.3": ((82, 10, -33), 6.5),
     "10.4": ((-82, 10, -33), 6.5),
+}
+
+#: Landmarks of the same table that are not feature points: the skin surface passes within
+#: 2 mm of each (the tragion is the ear root, whose loop is projected onto the skull).
+SURFACE_FACTS = {
+    "glabella": (0, 40, 88),
+    "nasion": (0, 16, 86),
+    "euryon_l": (75.5, 50, -17),
+    "euryon_r": (-75.5, 50, -17),
+    "zygion_l": (69, 5, 25),
+    "zygion_r": (-69, 5, 25),
+    "tragion_l": (72, 0, 0),
+    "tragion_r": (-72, 0, 0),
 }
 
 REQUIRED_FPS = (
@@ -307,6 +323,20 @@ def test_feature_point_matches_facts_table(head, fp):
     assert np.linalg.norm(head.fp_position(fp) - np.array(target, dtype=float)) <= tol
 
 
+def test_skin_passes_through_the_other_landmarks(head, skin):
+    v, f = skin
+    tri = v[f]
+    for name, target in SURFACE_FACTS.items():
+        p = np.repeat(np.array([target], dtype=float), len(tri), axis=0)
+        gap = np.linalg.norm(trimesh.triangles.closest_point(tri, p) - p, axis=1).min()
+        assert gap <= 2.0, (name, gap)
+    # ANSUR head breadth (above the ears) 151 and head length g-op 195 mm
+    not_ear = np.setdiff1d(np.arange(len(v)), np.concatenate([head.region("ear_l"),
+                                                              head.region("ear_r")]))
+    assert v[not_ear, 0].max() - v[not_ear, 0].min() == pytest.approx(151.0, abs=2.0)
+    assert 88.0 - head.fp_position("11.6")[2] == pytest.approx(195.0, abs=3.0)
+
+
 def test_left_right_feature_points_mirror(head):
     for left, right in build_head.LEFT_RIGHT.items():
         pl, pr = head.fp_position(left), head.fp_position(right)
@@ -526,6 +556,9 @@ def test_write_and_load_round_trip_with_texture(head, tmp_path):
     assert np.array_equal(np.asarray(glb.geometry["skin"].vertices),
                           textured.part_vertices("skin"))
     assert "map_Kd texture.png" in paths["mtl"].read_text()
+    paths["texture"].write_bytes(b"not a png")
+    with pytest.raises(InputError, match=r"head.mtl: texture 'texture.png' cannot be read; put"):
+        load_head_obj(paths["obj"])
 
 
 def test_feature_points_json_lists_everything(head):

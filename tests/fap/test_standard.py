@@ -91,3 +91,40 @@ def test_compute_fapu_errors():
 def test_fapu_unknown_name():
     with pytest.raises(KeyError, match="unknown FAPU"):
         FAPU(1, 1, 1, 1, 1).unit("XX")
+
+
+@pytest.mark.data
+def test_every_row_matches_the_reference_table(shared_data):
+    """All 68 rows against the FAP table of ../shared/reference/mpeg4-face-animation.md §1.4:
+    name, FAPU, U/B, +dir, group, feature point, quantiser step and both coding ranges."""
+    import re
+
+    path = shared_data.parent / "reference" / "mpeg4-face-animation.md"
+    if not path.is_file():
+        pytest.skip(f"reference not found at {path}")
+    rows = {}
+    for line in path.read_text(encoding="utf-8").splitlines():
+        cells = [c.strip() for c in line.strip().strip("|").split("|")]
+        if len(cells) == 11 and cells[0].isdigit() and 1 <= int(cells[0]) <= 68:
+            rows.setdefault(int(cells[0]), cells)
+    assert sorted(rows) == list(range(1, 69))
+    for f in standard.FAPS:
+        num, name, _meaning, fapu, ub, pos, grp, fp, qs, ranges, _conf = rows[f.number]
+        assert f.name == name, f.number
+        assert f.group == int(grp), f.number
+        assert f.quant_step == int(qs), f.number
+        if f.number <= 2:
+            assert (f.fapu, f.feature_point) == (None, None)
+            continue
+        assert f.fapu == fapu, f.number
+        assert f.bidirectional == (ub == "B"), f.number
+        assert f.positive == pos, f.number
+        assert f.feature_point == re.sub(r"\s*\(.*\)", "", fp), f.number
+        ri, rp = (int(x) for x in ranges.split("/"))
+        assert (f.range_intra, f.range_predictive) == (ri, rp), f.number
+        if not f.is_rotation and f.positive in ("left", "right", "up", "down", "forward"):
+            axis = {"left": 0, "right": 0, "up": 1, "down": 1, "forward": 2}[f.positive]
+            sign = -1 if f.positive in ("right", "down") else 1
+            expected = np.zeros(3)
+            expected[axis] = sign
+            np.testing.assert_array_equal(f.direction, expected)

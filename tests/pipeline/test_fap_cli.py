@@ -44,7 +44,7 @@ def test_info_real_files_json(shared_data: Path, capsys) -> None:
     assert len(r["faps"]) == 42
     jaw = r["faps"][0]
     assert jaw == {"number": 3, "name": "open_jaw", "fapu": "MNS", "frames": 108, "min": -6,
-                   "max": 315, "usual_range": [-4320, 4320]}
+                   "max": 315, "usual_range": [0, 4320]}
     assert r["warnings"] == ["FAP 3 open_jaw is unidirectional but goes down to -6"]
 
     r = info_json(capsys, d / "vreng_jag.fap")
@@ -54,7 +54,7 @@ def test_info_real_files_json(shared_data: Path, capsys) -> None:
     assert (yaw["name"], yaw["min"], yaw["max"], yaw["usual_range"]) == (
         "head_yaw", -46594, 56298, [-316200, 316200])
     assert any("VREng divides" in note for note in r["notes"])
-    assert any(w.startswith("FAP 14 thrust_jaw reaches -1242 MNS, beyond the usual range ±600")
+    assert any(w.startswith("FAP 14 thrust_jaw reaches -1242 MNS, beyond the usual range 0..600")
                for w in r["warnings"])
     assert not any("head_" in w for w in r["warnings"])
 
@@ -66,6 +66,8 @@ def test_info_real_files_json(shared_data: Path, capsys) -> None:
     assert [(f["number"], f["min"]) for f in r["faps"]] == [(19, 626), (20, 626), (21, 133),
                                                            (22, 133)]
     assert r["name"] == "AU Interpolation_1131.fap" and r["warnings"] == []
+    for name in ("xface_joy.fap", "vreng_jag.fap"):  # vreng masks 43-47 but leaves them at 0
+        assert info_json(capsys, d / name)["unsupported_on_generic_head"] == []
 
 
 @pytest.mark.data
@@ -86,7 +88,7 @@ def test_info_warns_on_out_of_range_and_frame_count(tmp_path: Path, capsys) -> N
     assert (r["frames"], r["header_frames"]) == (3, 7)
     w = r["warnings"]
     assert any("declares 7 frames but the file holds 3" in x for x in w)
-    assert any(x.startswith("FAP 3 open_jaw reaches 5000 MNS, beyond the usual range ±4320 "
+    assert any(x.startswith("FAP 3 open_jaw reaches 5000 MNS, beyond the usual range 0..4320 "
                             "(coder range 1080 × quant step 4)") for x in w)
     assert any(x.startswith("FAP 48 head_pitch reaches 400000 AU, beyond the usual range "
                             "±316200") for x in w)
@@ -95,6 +97,19 @@ def test_info_warns_on_out_of_range_and_frame_count(tmp_path: Path, capsys) -> N
     assert main(["fap", "info", str(path)]) == 0
     out = capsys.readouterr().out
     assert "(header says 7 frames)" in out and "warnings (3):" in out
+
+
+def test_info_lists_faps_the_generic_head_cannot_play(tmp_path: Path, capsys) -> None:
+    path = make_fap(tmp_path / "tongue.fap", {3: [0, 200], 29: [0, 0], 44: [0, 300], 47: [5, 0]})
+    r = info_json(capsys, path)
+    assert [(u["number"], u["name"]) for u in r["unsupported_on_generic_head"]] == [
+        (44, "raise_tongue_tip"), (47, "tongue_roll")]
+    assert r["unsupported_on_generic_head"][0]["reason"] == "the generic head has no tongue"
+    assert main(["fap", "info", str(path)]) == 0
+    out = capsys.readouterr().out
+    assert "not realised by the generic head (ignored when it plays this file):" in out
+    assert re.search(r"^\s+44 raise_tongue_tip\s+the generic head has no tongue$", out, re.M)
+    assert "dilate_l_pupil" not in out.split("not realised")[1]
 
 
 def test_info_viseme_field_ranges(tmp_path: Path, capsys) -> None:

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import json
+import shutil
 import subprocess
 import sys
 import venv
@@ -46,17 +47,22 @@ def test_editable_install_exposes_only_mpeg4face(tmp_path):
                    tmp_path)
     for name in GENERIC_NAMES:
         origin = found[name]
-        assert origin is None or str(REPO) not in str(origin), f"{name} resolves to {origin}"
+        assert origin is None or not Path(str(origin)).resolve().is_relative_to(REPO), \
+            f"{name} resolves to {origin}"
     for sub in SUBPACKAGES:
-        assert found[f"mpeg4face.{sub}"] == str(REPO / sub / "__init__.py")
+        assert Path(found[f"mpeg4face.{sub}"]).resolve() == REPO / sub / "__init__.py"
 
 
 @pytest.mark.slow
 def test_wheel_installs_and_runs(tmp_path):
+    # build from a clean copy: a stale build/ folder in a working tree would leak old modules
+    src = tmp_path / "src"
+    shutil.copytree(REPO, src, ignore=shutil.ignore_patterns(
+        ".git", ".venv", "build", "dist", "out", "*.egg-info", "__pycache__", ".*_cache"))
     dist = tmp_path / "dist"
     subprocess.run(
         [sys.executable, "-m", "pip", "wheel", "--no-deps", "--no-build-isolation",
-         "-w", str(dist), str(REPO)],
+         "-w", str(dist), str(src)],
         check=True, capture_output=True,
     )
     wheels = list(dist.glob("mpeg4face-*.whl"))

@@ -219,3 +219,18 @@ def test_head_render_cli_rejects_a_bad_size(tmp_path, capsys):
     assert main(["head", "render", "-o", str(tmp_path / "x"), "--size", "4"]) == 2
     assert "--size 4 is out of range" in capsys.readouterr().err
     assert not (tmp_path / "x").exists()
+
+
+def test_head_render_cli_rejects_an_unusable_out(tmp_path, gl_backend, capsys):
+    from mpeg4face.pipeline.cli import main
+
+    a_file = tmp_path / "a_file"
+    a_file.write_text("keep")
+    assert main(["head", "render", "-o", str(a_file), "--size", "16"]) == 2
+    assert f"{a_file}: is a file, not a folder; give -o a folder" in capsys.readouterr().err
+    assert a_file.read_text() == "keep"
+    below_a_file = a_file / "views"
+    assert main(["head", "render", "-o", str(below_a_file), "--size", "16"]) == 2
+    err = capsys.readouterr().err
+    assert f"{below_a_file}: cannot write the views there" in err and "Traceback" not in err
+    assert a_file.read_text() == "keep"
