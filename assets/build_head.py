@@ -19,8 +19,8 @@ How the skin is made (no third-party mesh is used):
 4. The triangulation is the convex hull of the unit directions (a spherical Delaunay
    triangulation); mapped out by r(u) it is a closed surface without self-intersections. The
    eye openings, the mouth slit, the ear roots and the neck bottom are then cut out.
-5. Each ear is a shell of four rings and a centre vertex (rim with helix and lobe, helix roll,
-   antihelix, concha) stitched to its root loop.
+5. Each ear is a shell of five rings and a centre vertex (rim with helix and lobe, helix crest,
+   scapha, antihelix, concha) stitched to its root loop.
 6. Rigid parts: eyeballs (12 mm spheres with iris and pupil colours), upper and lower teeth, and
    a dark mouth cavity bowl behind the lips.
 """
@@ -397,36 +397,67 @@ def _neck_rings() -> tuple[np.ndarray, np.ndarray]:
 
 EAR_RING_COUNT = 16
 
+#: Left ear rim seen in profile, (y, z) mm per ring index k (0 = top, 4 = back, 8 = lobe bottom,
+#: 12 = front): the helix is widest in the upper third and tapers to a rounded lobe.
+_EAR_RIM_YZ = np.array([
+    (36.0, -15.0), (34.5, -23.0), (29.0, -29.5), (20.5, -32.5),
+    (10.0, -33.0), (-0.5, -31.0), (-11.0, -27.0), (-20.5, -20.0),
+    (-26.0, -9.0), (-23.0, -2.5), (-15.5, 0.0), (-7.0, 0.5),
+    (2.0, 0.5), (11.0, -0.5), (20.5, -3.0), (30.0, -8.0)])
+#: Deepest point of the concha (cavum conchae, behind the tragus), (x, y, z) mm.
+_EAR_CONCHA = np.array([73.5, -2.0, -10.0])
+#: Per ring index k: inward offsets from the rim (mm) of the helix crest and the scapha groove,
+#: the concha radius about its centre (mm), and the height x (mm) of every ring.
+_EAR_HELIX_IN = np.array([2.5, 2.5, 2.5, 2.5, 2.5, 2.5, 2.5, 3.0, 3.0, 2.5, 2.0, 1.5, 1.5, 1.5,
+                          2.0, 2.5])
+_EAR_SCAPHA_IN = np.array([6.5, 7.0, 7.0, 7.0, 6.5, 6.0, 6.0, 7.0, 8.0, 5.0, 3.5, 3.0, 3.0, 3.0,
+                           4.0, 5.5])
+_EAR_CONCHA_R = np.array([14.0, 13.0, 11.0, 9.5, 9.0, 9.0, 9.0, 9.5, 10.0, 8.0, 7.0, 6.0, 5.5,
+                          6.0, 8.0, 11.0])
+_EAR_X = {
+    "rim": [80.5, 83.0, 85.5, 86.0, 85.5, 84.0, 82.0, 80.0, 78.5, 77.5, 76.5, 76.0, 76.0, 76.5,
+            77.0, 78.5],
+    "helix": [85.0, 89.0, 91.5, 91.8, 91.0, 89.0, 86.0, 83.0, 81.0, 79.5, 78.5, 77.5, 77.5,
+              78.5, 80.0, 82.0],
+    "scapha": [82.0, 85.5, 88.0, 88.5, 88.0, 86.5, 84.0, 82.5, 81.0, 79.5, 78.0, 77.0, 76.5,
+               77.0, 78.0, 79.5],
+    "antihelix": [83.5, 87.0, 89.5, 89.5, 88.5, 86.5, 84.5, 82.0, 80.5, 78.5, 77.0, 76.5, 76.5,
+                  77.0, 78.0, 80.0],
+    "concha": [76.0, 77.5, 79.0, 79.5, 79.0, 78.0, 77.0, 76.5, 76.0, 75.5, 75.0, 75.0, 75.0,
+               75.0, 75.5, 75.5],
+}
+#: The shell's rings from the rim inwards (each stitched to the previous one).
+EAR_RINGS = ("rim", "helix", "scapha", "antihelix", "concha")
+
 
 def _ear_outline() -> dict[str, np.ndarray]:
-    """Left ear (x > 0): root loop (y, z at x = 72, projected onto the skin later), rim, helix,
-    antihelix, concha rings (each (16, 3)) and the concha centre (3,).
+    """Left ear (x > 0): root loop (y, z at x = 72, projected onto the skin later), the rings of
+    :data:`EAR_RINGS` (each (16, 3)) and the concha centre (3,).
 
-    Ring index k: t = 22.5 k degrees, 0 = top, 4 = back, 8 = bottom (lobe), 12 = front.
+    Ring index k: t = 22.5 k degrees, 0 = top, 4 = back, 8 = bottom (lobe), 12 = front. Seen
+    from the side the shell is a height field over (y, z): every ring lies on the rays from the
+    concha centre to the rim, strictly inside the previous one, so the rings nest. The helix
+    crest stands 4-6 mm above the rim just inside it (a rolled edge, widest at the top and the
+    back), the scapha groove and the antihelix ridge follow, and the concha is a bowl low and in
+    front; at the lobe the rings lie flat (a fleshy plate without cartilage ridges).
     """
     t = np.radians(np.arange(EAR_RING_COUNT) * 360.0 / EAR_RING_COUNT)
     root = np.stack([np.full_like(t, 72.0), 3.0 + 19.0 * np.cos(t), -14.0 - 7.5 * np.sin(t)],
                     axis=1)
-    y = 5.0 + 31.0 * np.cos(t) + 5.0 * np.sin(t)
-    z = -14.25 - 16.0 * np.sin(t) - 3.5 * np.cos(t) + 2.75 * np.cos(2 * t)
-    x = np.array([82.0, 87.0, 91.5, 90.5, 88.0, 85.5, 83.0, 81.0, 79.0, 78.0, 77.0, 76.5,
-                  76.5, 76.5, 77.0, 79.0])
-    rim = np.stack([x, y, z], axis=1)
-    centre = np.array([73.5, 3.0, -12.5])
-    yz_c = centre[1:]
-    def ring(frac, dx):
-        yz = rim[:, 1:] + frac * (yz_c - rim[:, 1:])
-        return np.concatenate([(x + dx)[:, None], yz], axis=1)
-    # the helix rolls over at the top and back, the lobe (k 7..10) stays flat
-    roll = np.array([1.5, 2.0, 2.0, 2.0, 1.8, 1.5, 1.0, 0.5, 0.0, 0.0, 0.0, 0.3, 0.8, 1.0, 1.2,
-                     1.3])
-    helix = ring(0.17, roll)
-    anti = ring(0.42, 0.0)
-    anti[:, 0] = 0.5 * (x + 76.0) + 0.5
-    concha = ring(0.72, 0.0)
-    concha[:, 0] = 74.6
-    return {"root": root, "rim": rim, "helix": helix, "antihelix": anti, "concha": concha,
-            "centre": centre}
+    rim_yz = _EAR_RIM_YZ
+    c_yz = _EAR_CONCHA[1:]
+    ray = c_yz - rim_yz
+    dist = np.linalg.norm(ray, axis=1)
+    ray = ray / dist[:, None]
+    concha_in = dist - _EAR_CONCHA_R
+    inward = {"rim": np.zeros(EAR_RING_COUNT), "helix": _EAR_HELIX_IN, "scapha": _EAR_SCAPHA_IN,
+              "antihelix": _EAR_SCAPHA_IN + 0.45 * (concha_in - _EAR_SCAPHA_IN),
+              "concha": concha_in}
+    out = {"root": root, "centre": _EAR_CONCHA.copy()}
+    for name in EAR_RINGS:
+        yz = rim_yz + inward[name][:, None] * ray
+        out[name] = np.concatenate([np.asarray(_EAR_X[name])[:, None], yz], axis=1)
+    return out
 
 
 # ---------------------------------------------------------------------------------------------
@@ -790,7 +821,7 @@ def build_skin() -> dict:
         k_order = [root_ids.index(v) for v in ordered]
         shell = []
         prev = ordered
-        for ring_name in ("rim", "helix", "antihelix", "concha"):
+        for ring_name in EAR_RINGS:
             ring = ear[ring_name] if side == "l" else _mirror(ear[ring_name])
             ids = []
             for k in k_order:

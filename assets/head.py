@@ -29,6 +29,7 @@ from dataclasses import dataclass, field
 from pathlib import Path
 
 import numpy as np
+from mpeg4face.fap.arrays import readonly
 from mpeg4face.fap.atomic import atomic_path
 from mpeg4face.fap.errors import InputError
 from mpeg4face.fap.fapu import FAPU, compute_fapu
@@ -89,25 +90,8 @@ class HeadPart:
 
 
 def _readonly(a: np.ndarray) -> np.ndarray:
-    """``a`` as a read-only array: shared when nothing can write to it already (it and every
-    array it views are read-only, e.g. another head's array), else a read-only copy."""
-    if isinstance(a, np.ndarray) and _frozen(a):
-        return a
-    a = np.array(a, copy=True)
-    a.setflags(write=False)
-    return a
-
-
-def _frozen(a: np.ndarray) -> bool:
-    while True:
-        if a.flags.writeable:
-            return False
-        base = a.base
-        if base is None:
-            return True
-        if not isinstance(base, np.ndarray):
-            return False
-        a = base
+    """``a`` as a read-only array, shared when nothing can write to it already."""
+    return readonly(a)
 
 
 @dataclass(frozen=True, eq=False)

@@ -136,7 +136,8 @@ def main() -> None:
             arrays = n * (68 * (4 + 1) + 10 * 4) / 1e6
             print(f"\nmemory, {n} frames: file {path.stat().st_size / 1e6:.0f} MB; child peak RSS "
                   f"{peak:.0f} MB (after import {base:.0f} MB; FAPStream arrays ≈{arrays:.0f} MB, "
-                  "built once and copied once by FAPStream)")
+                  "built once and shared by FAPStream, not copied;\n"
+                  "untouched zero pages are not resident)")
 
 
 if __name__ == "__main__":

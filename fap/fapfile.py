@@ -656,14 +656,13 @@ def _read_lines(
             pending.flush(parser, frames)
     pending.flush(parser, frames)
     parser.finish(header, n)
-    return FAPStream(
-        fps=header.fps,
-        values=frames.values[:n],
-        mask=frames.mask[:n],
-        viseme=frames.viseme[:n],
-        expression=frames.expression[:n],
-        name=header.name,
-    )
+    # The arrays are ours alone: freeze them so that FAPStream shares them instead of copying.
+    arrays = {}
+    for name in ("values", "mask", "viseme", "expression"):
+        full = getattr(frames, name)
+        full.setflags(write=False)
+        arrays[name] = full[:n]
+    return FAPStream(fps=header.fps, name=header.name, **arrays)
 
 
 def _open_text(path: str | Path):

@@ -11,6 +11,8 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
+from .arrays import readonly
+
 N_FAPS = 68
 
 #: Field order of FAP 1 in :attr:`FAPStream.viseme`.
@@ -51,35 +53,35 @@ class FAPStream:
     name: str = "mpeg4face"
 
     def __post_init__(self) -> None:
-        values = np.ascontiguousarray(self.values, dtype=np.int32)
+        # Arrays are shared, not copied, when they are already frozen (readers freeze the arrays
+        # they build, so a million-frame file is held once); anything writable is copied.
+        values = readonly(self.values, dtype=np.int32)
         if values.ndim != 2 or values.shape[1] != N_FAPS:
             raise ValueError(f"values must be (n_frames, {N_FAPS}), got {values.shape}")
+        if values[:, :2].any():
+            values = values.copy()
+            values[:, :2] = 0
+            values.setflags(write=False)
         n = values.shape[0]
-        mask = np.ascontiguousarray(self.mask, dtype=bool)
+        mask = readonly(self.mask, dtype=bool)
         if mask.shape != values.shape:
             raise ValueError(f"mask must be {values.shape}, got {mask.shape}")
-        viseme = self.viseme
-        viseme = np.zeros((n, 4), np.int32) if viseme is None else np.asarray(viseme, np.int32)
-        expression = self.expression
-        if expression is None:
-            expression = np.zeros((n, 6), np.int32)
-        expression = np.asarray(expression, np.int32)
+        viseme = np.zeros((n, 4), np.int32) if self.viseme is None else self.viseme
+        expression = np.zeros((n, 6), np.int32) if self.expression is None else self.expression
+        viseme = readonly(viseme, dtype=np.int32)
+        expression = readonly(expression, dtype=np.int32)
         if viseme.shape != (n, 4):
             raise ValueError(f"viseme must be ({n}, 4), got {viseme.shape}")
         if expression.shape != (n, 6):
             raise ValueError(f"expression must be ({n}, 6), got {expression.shape}")
         if not (self.fps > 0):
             raise ValueError(f"fps must be positive, got {self.fps}")
-        values = values.copy()
-        values[:, :2] = 0
         for name, arr in (
             ("values", values),
             ("mask", mask),
             ("viseme", viseme),
             ("expression", expression),
         ):
-            arr = arr.copy() if arr is not values else arr
-            arr.setflags(write=False)
             object.__setattr__(self, name, arr)
         object.__setattr__(self, "fps", float(self.fps))
 

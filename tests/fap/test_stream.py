@@ -45,3 +45,16 @@ def test_shape_errors():
         FAPStream(fps=25, values=np.zeros((2, 67)), mask=np.zeros((2, 67), bool))
     with pytest.raises(ValueError, match="fps must be positive"):
         FAPStream(fps=0, values=np.zeros((2, 68)), mask=np.zeros((2, 68), bool))
+
+
+def test_frozen_arrays_are_shared_writable_ones_copied():
+    values = np.zeros((4, 68), np.int32)
+    values[:, 2] = 300
+    mask = values != 0
+    values.setflags(write=False)
+    mask.setflags(write=False)
+    s = FAPStream(fps=25, values=values, mask=mask)
+    assert s.values is values and s.mask is mask  # no copy: nothing can write to them
+    writable = np.zeros((4, 68), np.int32)
+    t = FAPStream(fps=25, values=writable, mask=np.zeros((4, 68), bool))
+    assert t.values is not writable and not t.values.flags.writeable
