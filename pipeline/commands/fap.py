@@ -4,7 +4,6 @@ from __future__ import annotations
 
 import argparse
 import math
-import sys
 import warnings
 from pathlib import Path
 
@@ -53,6 +52,7 @@ def register(sub: argparse._SubParsersAction) -> None:
     convert.add_argument("input", type=Path, metavar="IN.fap")
     convert.add_argument("output", type=Path, metavar="OUT.fap")
     convert.add_argument("--dialect", choices=DIALECTS, default="xface", help="default: xface")
+    add_json_flag(convert)
     convert.set_defaults(func=run_convert)
 
     plot = fap_sub.add_parser(
@@ -71,6 +71,7 @@ def register(sub: argparse._SubParsersAction) -> None:
         help="FAPs to plot: numbers, ranges and names, e.g. '3,4,5', '3-18', 'open_jaw,48'; "
         "default: every FAP that moves (masked and non-zero somewhere)",
     )
+    add_json_flag(plot)
     plot.set_defaults(func=run_plot)
 
 
@@ -239,10 +240,10 @@ def run_convert(args: argparse.Namespace) -> int:
             stacklevel=2,
         )
     write_fap(stream, args.output, dialect=args.dialect)
-    sys.stdout.write(
-        f"wrote {args.output}: {stream.n_frames} frames at {stream.fps:g} fps "
-        f"({args.dialect} dialect)\n"
-    )
+    report = {"input": str(args.input), "output": str(args.output), "dialect": args.dialect,
+              "frames": stream.n_frames, "fps": stream.fps}
+    emit(report, args, lambda r: f"wrote {r['output']}: {r['frames']} frames at {r['fps']:g} "
+         f"fps ({r['dialect']} dialect)")
     return 0
 
 
@@ -362,7 +363,8 @@ def run_plot(args: argparse.Namespace) -> int:
     )
     with atomic_path(args.output) as tmp:
         fig.savefig(tmp, format=fmt, dpi=100)
-    sys.stdout.write(
-        f"wrote {args.output}: {len(present)} FAP curve(s) in {len(groups)} panel(s)\n"
-    )
+    report = {"input": str(args.file), "output": str(args.output), "faps": list(present),
+              "panels": len(groups)}
+    emit(report, args, lambda r: f"wrote {r['output']}: {len(r['faps'])} FAP curve(s) in "
+         f"{r['panels']} panel(s)")
     return 0

@@ -238,3 +238,18 @@ def test_plot_bad_suffix_and_missing_matplotlib(tmp_path: Path, capsys, monkeypa
 
 def test_fap_without_subcommand_prints_help(capsys) -> None:
     assert main(["fap"]) == 2
+
+
+def test_convert_and_plot_report_json(tmp_path, capsys, shared_data):
+    import json
+
+    from mpeg4face.pipeline.cli import main
+
+    src = shared_data / "fap" / "xface_joy.fap"
+    assert main(["fap", "convert", str(src), str(tmp_path / "j.fap"), "--json"]) == 0
+    report = json.loads(capsys.readouterr().out)
+    assert report["frames"] == 108 and report["fps"] == 25.0 and report["dialect"] == "xface"
+    pytest.importorskip("matplotlib")
+    assert main(["fap", "plot", str(src), "-o", str(tmp_path / "c.png"), "--json"]) == 0
+    report = json.loads(capsys.readouterr().out)
+    assert 3 in report["faps"] and (tmp_path / "c.png").stat().st_size > 1000
