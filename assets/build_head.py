@@ -400,31 +400,31 @@ EAR_RING_COUNT = 16
 #: Left ear rim seen in profile, (y, z) mm per ring index k (0 = top, 4 = back, 8 = lobe bottom,
 #: 12 = front): the helix is widest in the upper third and tapers to a rounded lobe.
 _EAR_RIM_YZ = np.array([
-    (36.0, -15.0), (34.5, -23.0), (29.0, -29.5), (20.5, -32.5),
-    (10.0, -33.0), (-0.5, -31.0), (-11.0, -27.0), (-20.5, -20.0),
-    (-26.0, -9.0), (-23.0, -2.5), (-15.5, 0.0), (-7.0, 0.5),
-    (2.0, 0.5), (11.0, -0.5), (20.5, -3.0), (30.0, -8.0)])
-#: Deepest point of the concha (cavum conchae, behind the tragus), (x, y, z) mm.
-_EAR_CONCHA = np.array([73.5, -2.0, -10.0])
+    (36.0, -16.0), (34.5, -25.0), (29.0, -32.0), (20.5, -35.0),
+    (10.0, -34.0), (-1.0, -30.5), (-12.0, -27.5), (-22.0, -19.5),
+    (-26.0, -10.0), (-23.5, -2.5), (-15.5, 0.0), (-6.0, 0.0),
+    (3.0, -0.5), (11.5, -3.0), (21.0, -4.5), (30.5, -9.0)])
+#: Deepest point of the concha (cavum conchae, behind the tragus, over the root hole), (x, y, z).
+_EAR_CONCHA = np.array([73.5, -2.0, -12.5])
 #: Per ring index k: inward offsets from the rim (mm) of the helix crest and the scapha groove,
 #: the concha radius about its centre (mm), and the height x (mm) of every ring.
-_EAR_HELIX_IN = np.array([2.5, 2.5, 2.5, 2.5, 2.5, 2.5, 2.5, 3.0, 3.0, 2.5, 2.0, 1.5, 1.5, 1.5,
-                          2.0, 2.5])
-_EAR_SCAPHA_IN = np.array([6.5, 7.0, 7.0, 7.0, 6.5, 6.0, 6.0, 7.0, 8.0, 5.0, 3.5, 3.0, 3.0, 3.0,
-                           4.0, 5.5])
-_EAR_CONCHA_R = np.array([14.0, 13.0, 11.0, 9.5, 9.0, 9.0, 9.0, 9.5, 10.0, 8.0, 7.0, 6.0, 5.5,
-                          6.0, 8.0, 11.0])
+_EAR_HELIX_IN = np.array([1.5, 1.5, 1.5, 1.5, 1.5, 1.5, 1.5, 1.5, 1.5, 1.5, 1.2, 1.0, 1.0, 1.0,
+                          1.2, 1.5])
+_EAR_SCAPHA_IN = np.array([4.0, 4.0, 4.0, 4.0, 4.0, 4.0, 4.5, 6.0, 6.0, 5.0, 3.5, 2.5, 2.5, 3.0,
+                           3.5, 4.0])
+_EAR_CONCHA_R = np.array([10.0, 10.0, 10.0, 8.5, 7.5, 7.0, 6.5, 7.0, 8.0, 7.5, 6.5, 5.0, 4.5,
+                          5.0, 7.0, 9.0])
 _EAR_X = {
-    "rim": [80.5, 83.0, 85.5, 86.0, 85.5, 84.0, 82.0, 80.0, 78.5, 77.5, 76.5, 76.0, 76.0, 76.5,
-            77.0, 78.5],
-    "helix": [85.0, 89.0, 91.5, 91.8, 91.0, 89.0, 86.0, 83.0, 81.0, 79.5, 78.5, 77.5, 77.5,
-              78.5, 80.0, 82.0],
-    "scapha": [82.0, 85.5, 88.0, 88.5, 88.0, 86.5, 84.0, 82.5, 81.0, 79.5, 78.0, 77.0, 76.5,
-               77.0, 78.0, 79.5],
-    "antihelix": [83.5, 87.0, 89.5, 89.5, 88.5, 86.5, 84.5, 82.0, 80.5, 78.5, 77.0, 76.5, 76.5,
-                  77.0, 78.0, 80.0],
-    "concha": [76.0, 77.5, 79.0, 79.5, 79.0, 78.0, 77.0, 76.5, 76.0, 75.5, 75.0, 75.0, 75.0,
-               75.0, 75.5, 75.5],
+    "rim": [80.0, 82.5, 85.0, 86.0, 85.5, 84.0, 82.0, 80.0, 78.5, 77.5, 76.5, 76.0, 75.8, 75.5,
+            76.0, 77.5],
+    "helix": [84.5, 88.5, 91.5, 92.0, 91.0, 89.0, 86.0, 83.0, 81.0, 79.5, 78.0, 77.0, 77.0,
+              77.0, 79.0, 82.0],
+    "scapha": [79.0, 82.5, 85.5, 86.0, 85.0, 83.5, 82.0, 82.0, 81.0, 79.0, 77.0, 76.5, 76.5,
+               76.5, 77.0, 78.0],
+    "antihelix": [78.5, 81.5, 84.5, 85.0, 84.0, 82.5, 80.5, 80.5, 80.0, 78.0, 76.0, 76.0, 76.0,
+                  76.0, 76.5, 77.5],
+    "concha": [76.0, 76.5, 77.0, 77.0, 76.5, 76.0, 75.5, 75.5, 75.5, 75.0, 75.0, 75.0, 75.0,
+               75.0, 75.0, 75.5],
 }
 #: The shell's rings from the rim inwards (each stitched to the previous one).
 EAR_RINGS = ("rim", "helix", "scapha", "antihelix", "concha")
@@ -437,9 +437,13 @@ def _ear_outline() -> dict[str, np.ndarray]:
     Ring index k: t = 22.5 k degrees, 0 = top, 4 = back, 8 = bottom (lobe), 12 = front. Seen
     from the side the shell is a height field over (y, z): every ring lies on the rays from the
     concha centre to the rim, strictly inside the previous one, so the rings nest. The helix
-    crest stands 4-6 mm above the rim just inside it (a rolled edge, widest at the top and the
-    back), the scapha groove and the antihelix ridge follow, and the concha is a bowl low and in
-    front; at the lobe the rings lie flat (a fleshy plate without cartilage ridges).
+    crest stands 4-6 mm above the rim only 1.5 mm inside it (a rolled edge: the rim vertices
+    face the skull, so the dark band between rim and crest stays thin), widest at the top and
+    the back. The scapha ring lies on the inner slope of the helix and the antihelix ring on a
+    lower shelf, then the concha wall drops to the bowl's floor, low and in front. The rings
+    sit on slopes rather than on ridge tops and groove floors: with smooth vertex normals a
+    ridge and a groove one ring apart would shade flat. At the lobe the rings lie flat (a
+    fleshy plate without cartilage ridges); at the front they stay low, close to the cheek.
     """
     t = np.radians(np.arange(EAR_RING_COUNT) * 360.0 / EAR_RING_COUNT)
     root = np.stack([np.full_like(t, 72.0), 3.0 + 19.0 * np.cos(t), -14.0 - 7.5 * np.sin(t)],
@@ -451,7 +455,7 @@ def _ear_outline() -> dict[str, np.ndarray]:
     ray = ray / dist[:, None]
     concha_in = dist - _EAR_CONCHA_R
     inward = {"rim": np.zeros(EAR_RING_COUNT), "helix": _EAR_HELIX_IN, "scapha": _EAR_SCAPHA_IN,
-              "antihelix": _EAR_SCAPHA_IN + 0.45 * (concha_in - _EAR_SCAPHA_IN),
+              "antihelix": _EAR_SCAPHA_IN + 0.5 * (concha_in - _EAR_SCAPHA_IN),
               "concha": concha_in}
     out = {"root": root, "centre": _EAR_CONCHA.copy()}
     for name in EAR_RINGS:

@@ -22,7 +22,7 @@ from scipy.spatial import cKDTree
 #: The landmark table of generic-head-facts.md section 2.3 (mm), with the tolerance each is held
 #: to. The ear rim is the only place the table is loose: the table puts the lateral-most helix at
 #: x = 92 and the back of the ear (postaurale) at x = 82 at the same height, which one rim
-#: cannot do; our postaurale sits at x = 88 on the rim.
+#: cannot do; our postaurale sits at x = 85.5 on the rim.
 #: Eye corners use the MPEG-4 numbering (3.7/3.12 outer, 3.11/3.8 inner, left/right), not the
 #: facts table's labels (it writes "en 3.11 / 3.12" and "ex 3.7 / 3.8"); the coordinates are
 #: the table's.
