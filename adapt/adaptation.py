@@ -40,9 +40,10 @@ from collections.abc import Iterable, Sequence
 from dataclasses import dataclass, field
 
 import numpy as np
+from scipy.spatial import cKDTree
+
 from mpeg4face.assets.head import HeadModel
 from mpeg4face.fap.errors import InputError
-from scipy.spatial import cKDTree
 
 from .camera import CAMERA_DISTANCE_MM, Camera, calibrate_camera
 from .estimate import estimate_missing

@@ -43,6 +43,7 @@ import json
 from dataclasses import asdict, dataclass
 
 import numpy as np
+
 from mpeg4face.fap.errors import InputError
 
 #: Camera to model origin (the mid-point between the ears), mm; the same for every photo.

@@ -37,9 +37,10 @@ from __future__ import annotations
 from dataclasses import dataclass
 
 import numpy as np
-from mpeg4face.fap.errors import InputError
 from scipy.spatial import ConvexHull, QhullError, cKDTree
 from scipy.spatial.distance import cdist
+
+from mpeg4face.fap.errors import InputError
 
 #: Above this many (point, centre) pairs :meth:`RBFWarp.warp` switches to the k-d tree path.
 DENSE_PAIR_LIMIT = 400_000

@@ -53,6 +53,8 @@ from pathlib import Path
 
 import numpy as np
 import scipy.sparse as sp
+from scipy.sparse.csgraph import dijkstra
+
 from mpeg4face.assets.head import HeadModel, generic_head_dir, load_generic_head
 from mpeg4face.fap.fat import (
     FaceAnimationTable,
@@ -63,7 +65,6 @@ from mpeg4face.fap.fat import (
     write_fat,
 )
 from mpeg4face.fap.standard import FAPS
-from scipy.sparse.csgraph import dijkstra
 
 #: The committed table.
 FAT_NAME = "fat.json"

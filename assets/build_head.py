@@ -33,6 +33,8 @@ from dataclasses import dataclass, field
 from pathlib import Path
 
 import numpy as np
+from scipy.spatial import ConvexHull
+
 from mpeg4face.assets.head import (
     HeadModel,
     HeadPart,
@@ -40,7 +42,6 @@ from mpeg4face.assets.head import (
     quantize_positions,
     write_head,
 )
-from scipy.spatial import ConvexHull
 
 #: The centre from which the skin is star-shaped (mm).
 CENTER = np.array([0.0, 10.0, -5.0])

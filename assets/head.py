@@ -29,6 +29,7 @@ from dataclasses import dataclass, field
 from pathlib import Path
 
 import numpy as np
+
 from mpeg4face.fap.arrays import readonly
 from mpeg4face.fap.atomic import atomic_path
 from mpeg4face.fap.errors import InputError

@@ -20,6 +20,7 @@ import statistics
 import time
 
 import numpy as np
+
 from mpeg4face.assets.head import load_generic_fat, load_generic_head
 from mpeg4face.fap.fat import CHUNK_FRAMES, HeadDeformer, deform
 from mpeg4face.fap.standard import FAPS

@@ -27,6 +27,7 @@ import warnings
 from pathlib import Path
 
 import numpy as np
+
 from mpeg4face.fap import fapfile
 from mpeg4face.fap.fapfile import iter_fap_frames, read_fap, write_fap
 from mpeg4face.fap.stream import FAPStream

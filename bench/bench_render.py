@@ -53,6 +53,7 @@ def _load_head() -> tuple[Any, str]:
     except (ImportError, ValueError, OSError):  # not there yet (InputError is a ValueError)
         pass
     import trimesh
+
     from mpeg4face.render.offscreen import Part
 
     sphere = trimesh.creation.icosphere(subdivisions=3)
@@ -95,6 +96,7 @@ def _measure(cases: dict[str, Any], frames: int, rounds: int = 4, warmup: int = 
 def worker(backend: str, size: int, frames: int, rounds: int = 4) -> list[dict[str, Any]]:
     """All measurements for one backend (call in a fresh process)."""
     import trimesh
+
     from mpeg4face.render.offscreen import HeadRenderer, VertexNormals, _part_material
     from mpeg4face.render.views import DEFAULT_VIEWS, frame_views, head_pivot
 

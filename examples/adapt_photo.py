@@ -43,6 +43,7 @@ def main() -> None:
     print("FAPU (mm): " + ", ".join(f"{k} {v:.1f}" for k, v in report["fapu"].items()))
     if args.preview:
         import cv2
+
         from mpeg4face.pipeline.preview import compose_preview
 
         cv2.imwrite(str(out / "preview.png"), compose_preview(photo, adaptation)[..., ::-1])

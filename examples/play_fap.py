@@ -16,6 +16,7 @@ from pathlib import Path
 
 import cv2
 import numpy as np
+
 from mpeg4face.assets.head import load_generic_fat, load_generic_head
 from mpeg4face.fap.fapfile import read_fap
 from mpeg4face.fap.fat import HeadDeformer, low_level_values

@@ -14,6 +14,7 @@ import argparse
 from pathlib import Path
 
 import numpy as np
+
 from mpeg4face.fap.coarticulation import inner_lip_gap, visemes_to_faps
 from mpeg4face.fap.fapfile import read_fap, write_fap
 from mpeg4face.fap.standard import VISEMES

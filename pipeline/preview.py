@@ -12,6 +12,7 @@ from __future__ import annotations
 from collections.abc import Sequence
 
 import numpy as np
+
 from mpeg4face.adapt.adaptation import Adaptation
 
 #: The render views of the preview: (label, yaw degrees).

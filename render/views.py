@@ -26,6 +26,7 @@ from pathlib import Path
 from typing import Any
 
 import numpy as np
+
 from mpeg4face.fap.atomic import atomic_directory
 from mpeg4face.render.offscreen import Camera, HeadRenderer, frame_points, head_pose
 

@@ -8,6 +8,7 @@ import warnings
 from pathlib import Path
 
 import numpy as np
+
 from mpeg4face.assets.head import load_generic_fat
 from mpeg4face.fap.atomic import atomic_path
 from mpeg4face.fap.errors import InputError

@@ -18,6 +18,7 @@ from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
+
 from mpeg4face.fap.errors import InputError
 from mpeg4face.pipeline.output import add_json_flag, emit
 
@@ -199,6 +200,7 @@ def pose_images(specs: list[PoseSpec], *, size: int, views) -> list[tuple[str, n
 
 def run(args: argparse.Namespace) -> int:
     import cv2
+
     from mpeg4face.fap.atomic import atomic_directory
 
     if args.size < 16 or args.size > 4096:

@@ -7,6 +7,7 @@ import warnings
 import numpy as np
 import pytest
 import trimesh
+
 from mpeg4face.adapt import adaptation as adaptation_module
 from mpeg4face.adapt.adaptation import adapt_head, head_diameter
 from mpeg4face.adapt.camera import Camera

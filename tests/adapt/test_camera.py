@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
+
 from mpeg4face.adapt.camera import CAMERA_DISTANCE_MM, Camera, calibrate_camera
 from mpeg4face.fap.errors import InputError
 

@@ -6,6 +6,7 @@ import math
 
 import numpy as np
 import pytest
+
 from mpeg4face.adapt.estimate import (
     DEFAULT_NEEDED,
     TYPICAL_HEAD_FP_MM,

@@ -6,6 +6,7 @@ import json
 
 import numpy as np
 import pytest
+
 from mpeg4face.adapt.formats import READERS, read_feature_points, sniff_format, write_feature_points
 from mpeg4face.adapt.formats.dlib_xml import list_faces
 from mpeg4face.adapt.formats.ibug_pts import read_ibug_pts_array

@@ -5,6 +5,7 @@ from __future__ import annotations
 import cv2
 import numpy as np
 import pytest
+
 from mpeg4face.adapt.photo import decode_photo, photo_size, read_photo
 from mpeg4face.fap.errors import InputError
 

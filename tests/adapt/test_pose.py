@@ -7,6 +7,7 @@ import warnings
 
 import numpy as np
 import pytest
+
 from mpeg4face.adapt.estimate import TYPICAL_HEAD_FP_MM
 from mpeg4face.adapt.mappings import ibug68_to_feature_points
 from mpeg4face.adapt.points import FeaturePoints

@@ -4,6 +4,8 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
+from numpy.polynomial import Polynomial
+
 from mpeg4face.adapt.rbf import (
     DEFAULT_RBF,
     RBF_FUNCTIONS,
@@ -12,7 +14,6 @@ from mpeg4face.adapt.rbf import (
     rbf_function,
 )
 from mpeg4face.fap.errors import InputError
-from numpy.polynomial import Polynomial
 
 
 def _poly(fn):

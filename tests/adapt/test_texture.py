@@ -5,6 +5,7 @@ from __future__ import annotations
 import numpy as np
 import pytest
 import trimesh
+
 from mpeg4face.adapt.camera import Camera
 from mpeg4face.adapt.texture import (
     CAVITY_RGB,

@@ -6,6 +6,7 @@ import warnings
 
 import numpy as np
 import pytest
+
 from mpeg4face.adapt.estimate import TYPICAL_HEAD_FP_MM, estimate_missing, head_xy_image_axes
 from mpeg4face.adapt.formats import read_feature_points
 from mpeg4face.adapt.points import FeaturePoints

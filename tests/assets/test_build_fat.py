@@ -6,6 +6,7 @@ import warnings
 
 import numpy as np
 import pytest
+
 from mpeg4face.assets.build_fat import build_fat, fat_path, main
 from mpeg4face.assets.head import load_generic_fat, load_generic_head
 from mpeg4face.fap.fapu import FAPU

@@ -8,6 +8,8 @@ from pathlib import Path
 import numpy as np
 import pytest
 import trimesh
+from scipy.spatial import cKDTree
+
 from mpeg4face.assets import build_head
 from mpeg4face.assets.head import (
     HeadModel,
@@ -17,7 +19,6 @@ from mpeg4face.assets.head import (
     write_head,
 )
 from mpeg4face.fap.errors import InputError
-from scipy.spatial import cKDTree
 
 #: The landmark table of generic-head-facts.md section 2.3 (mm), with the tolerance each is held
 #: to. The ear rim is the only place the table is loose: the table puts the lateral-most helix at

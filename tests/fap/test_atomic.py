@@ -1,4 +1,5 @@
 import pytest
+
 from mpeg4face.fap.atomic import atomic_directory, atomic_path
 
 

@@ -6,6 +6,7 @@ import math
 
 import numpy as np
 import pytest
+
 from mpeg4face.fap import tts
 from mpeg4face.fap.coarticulation import LIP_FAPS, visemes_to_faps
 from mpeg4face.fap.phonemes import lip_gap_model, viseme_targets

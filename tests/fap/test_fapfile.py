@@ -7,6 +7,7 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+
 from mpeg4face.fap import fapfile
 from mpeg4face.fap.errors import InputError
 from mpeg4face.fap.fapfile import (

@@ -6,6 +6,7 @@ import json
 
 import numpy as np
 import pytest
+
 from mpeg4face.fap.errors import InputError
 from mpeg4face.fap.expressions import expression_target, expression_targets, expression_values
 from mpeg4face.fap.fapu import FAPU

@@ -1,5 +1,6 @@
 import numpy as np
 import pytest
+
 from mpeg4face.fap import standard
 from mpeg4face.fap.errors import InputError
 from mpeg4face.fap.fapu import AU_RAD, FAPU, compute_fapu

@@ -1,5 +1,6 @@
 import numpy as np
 import pytest
+
 from mpeg4face.fap.stream import N_FAPS, FAPStream
 
 

@@ -8,6 +8,7 @@ import warnings
 import numpy as np
 import pytest
 import soundfile
+
 from mpeg4face.fap import tts
 from mpeg4face.fap.errors import InputError
 from mpeg4face.fap.phonemes import phonemes_to_track

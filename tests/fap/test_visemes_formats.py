@@ -7,6 +7,7 @@ import json
 import warnings
 
 import pytest
+
 from mpeg4face.fap.errors import InputError
 from mpeg4face.fap.visemes import VisemeTrack, detect_format, read_visemes
 from mpeg4face.fap.visemes.ours import read_visemes_json, write_visemes_json

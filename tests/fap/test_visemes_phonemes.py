@@ -7,6 +7,7 @@ import warnings
 from importlib import resources
 
 import pytest
+
 from mpeg4face.fap.phonemes import (
     ALPHABETS,
     lookup,

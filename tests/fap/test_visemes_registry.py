@@ -8,6 +8,7 @@ import textwrap
 
 import numpy as np
 import pytest
+
 from mpeg4face.fap import visemes
 from mpeg4face.fap.errors import InputError
 from mpeg4face.fap.visemes import (

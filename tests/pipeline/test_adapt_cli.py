@@ -8,6 +8,7 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+
 from mpeg4face.pipeline.cli import main
 
 LFPW = "faces/lfpw/lfpw_trainset_image_0002"

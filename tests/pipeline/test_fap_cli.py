@@ -9,6 +9,7 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+
 from mpeg4face.fap.fapfile import read_fap, write_fap
 from mpeg4face.fap.stream import FAPStream
 from mpeg4face.pipeline.cli import main

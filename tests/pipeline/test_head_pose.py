@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
+
 from mpeg4face.fap.errors import InputError
 from mpeg4face.fap.expressions import expression_targets
 from mpeg4face.pipeline.cli import main

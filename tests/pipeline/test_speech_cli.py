@@ -8,6 +8,7 @@ import re
 import numpy as np
 import pytest
 import soundfile
+
 from mpeg4face.fap.fapfile import read_fap
 from mpeg4face.fap.visemes import read_visemes
 from mpeg4face.pipeline.cli import main

@@ -10,6 +10,7 @@ import textwrap
 
 import numpy as np
 import pytest
+
 from mpeg4face.render import offscreen
 from mpeg4face.render.offscreen import (
     Camera,

@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
+
 from mpeg4face.render.views import (
     DEFAULT_VIEWS,
     View,
