@@ -34,6 +34,7 @@ from mpeg4face.fap.arrays import readonly
 from mpeg4face.fap.atomic import atomic_path
 from mpeg4face.fap.errors import InputError
 from mpeg4face.fap.fapu import FAPU, compute_fapu
+from mpeg4face.fap.jsonfile import read_json
 
 #: Grid of stored positions: vertices are multiples of 1/1024 mm (exact in float32 and text).
 POSITION_QUANTUM_MM = 1.0 / 1024.0
@@ -346,17 +347,8 @@ def feature_points_json_text(head: HeadModel) -> str:
 def read_feature_points_json(path: str | Path) -> dict:
     """Parse and check a ``feature_points.json``; returns the parsed dictionary."""
     path = Path(path)
-    try:
-        d = json.loads(path.read_text(encoding="utf-8"))
-    except FileNotFoundError:
-        raise InputError("feature point file not found", path=path) from None
-    except json.JSONDecodeError as e:
-        raise InputError(
-            f"not valid JSON ({e.msg}); regenerate it with "
-            "`python -m mpeg4face.assets.build_head`",
-            path=path,
-            line=e.lineno,
-        ) from None
+    d = read_json(path, what="feature point file",
+                  fix="regenerate it with `python -m mpeg4face.assets.build_head`")
     if not isinstance(d, dict) or d.get("format") != FEATURE_POINTS_FORMAT:
         raise InputError(f"not a feature point file (expected \"format\": "
                          f"\"{FEATURE_POINTS_FORMAT}\")", path=path)

@@ -16,7 +16,6 @@ authoring, not copied from any peer's morph targets.
 
 from __future__ import annotations
 
-import json
 from functools import lru_cache
 from pathlib import Path
 
@@ -24,6 +23,7 @@ import numpy as np
 
 from .errors import InputError
 from .fat import blend_expressions
+from .jsonfile import read_json
 from .standard import EXPRESSIONS, FAPS
 
 #: The committed expression targets.
@@ -38,14 +38,7 @@ def read_expression_targets(path: str | Path) -> np.ndarray:
     expression name, a FAP outside 3-68, or a value beyond the FAP's usual range.
     """
     path = Path(path)
-    try:
-        d = json.loads(path.read_text(encoding="utf-8"))
-    except FileNotFoundError:
-        raise InputError("expression targets not found; check the path", path=path) from None
-    except json.JSONDecodeError as error:
-        raise InputError(
-            f"expression targets are not valid JSON ({error.msg})", path=path, line=error.lineno
-        ) from None
+    d = read_json(path, what="expression targets")
     if not isinstance(d, dict) or d.get("format") != FORMAT:
         raise InputError(f"expression targets need \"format\": {FORMAT!r}", path=path)
     names = {e.name: e.number for e in EXPRESSIONS}

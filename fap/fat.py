@@ -94,6 +94,7 @@ import scipy.sparse as sp
 from .atomic import atomic_path
 from .errors import InputError
 from .fapu import FAPU
+from .jsonfile import read_json
 from .standard import FAPS
 
 FORMAT = "mpeg4face-fat"
@@ -986,14 +987,8 @@ def table_from_dict(d: Mapping, *, path: str | Path | None = None) -> FaceAnimat
 def read_fat(path: str | Path) -> FaceAnimationTable:
     """Read a ``fat.json`` written by :func:`write_fat`."""
     path = Path(path)
-    try:
-        d = json.loads(path.read_text(encoding="utf-8"))
-    except FileNotFoundError:
-        raise InputError("face animation table not found; check the path", path=path) from None
-    except json.JSONDecodeError as error:
-        raise InputError(
-            f"face animation table is not valid JSON ({error.msg})", path=path, line=error.lineno
-        ) from None
+    d = read_json(path, what="face animation table",
+                  fix="rebuild it with `python -m mpeg4face.assets.build_fat`")
     if not isinstance(d, dict):
         raise InputError("face animation table must be a JSON object", path=path)
     return table_from_dict(d, path=path)

@@ -632,7 +632,7 @@ def test_load_head_obj_errors(tmp_path):
                       annotations=generic_head_dir() / "feature_points.json")
     bad_json = tmp_path / "fp.json"
     bad_json.write_text("{")
-    with pytest.raises(InputError, match=r"fp.json:1: not valid JSON"):
+    with pytest.raises(InputError, match=r"fp.json:1: feature point file is not valid JSON"):
         load_head_obj(_write(tmp_path, "o skin\nv 0 0 0\nvt 0 0\n"), annotations=bad_json)
     bad_json.write_text("{}")
     with pytest.raises(InputError, match=r"fp.json: not a feature point file") as info:
