@@ -16,10 +16,9 @@ The ratio column compares each case with the batched translation-only case.
 from __future__ import annotations
 
 import argparse
-import statistics
-import time
 
 import numpy as np
+from _timing import median_seconds
 
 from mpeg4face.assets.head import load_generic_fat, load_generic_head
 from mpeg4face.fap.fat import CHUNK_FRAMES, HeadDeformer, deform
@@ -43,13 +42,7 @@ def _frames(n: int, table, *, rotations: bool, seed: int = 0) -> np.ndarray:
 
 
 def _time(fn, repeats: int) -> float:
-    fn()  # warm up
-    samples = []
-    for _ in range(repeats):
-        start = time.perf_counter()
-        fn()
-        samples.append(time.perf_counter() - start)
-    return statistics.median(samples)
+    return median_seconds(fn, repeats, warmup=1)
 
 
 def main(argv: list[str] | None = None) -> int:

@@ -18,15 +18,14 @@ resulting arrays, to show that the text is never held in memory.
 from __future__ import annotations
 
 import argparse
-import statistics
 import subprocess
 import sys
 import tempfile
-import time
 import warnings
 from pathlib import Path
 
 import numpy as np
+from _timing import median_seconds
 
 from mpeg4face.fap import fapfile
 from mpeg4face.fap.fapfile import iter_fap_frames, read_fap, write_fap
@@ -62,12 +61,7 @@ def iterate(path: Path) -> int:
 
 
 def timed(fn, repeats: int) -> float:
-    times = []
-    for _ in range(repeats):
-        t0 = time.perf_counter()
-        fn()
-        times.append(time.perf_counter() - t0)
-    return statistics.median(times)
+    return median_seconds(fn, repeats)
 
 
 def memory_probe(path: Path) -> tuple[float, float]:

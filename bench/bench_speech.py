@@ -25,11 +25,11 @@ Cases (median of the repeats):
 from __future__ import annotations
 
 import argparse
-import statistics
 import sys
 import tempfile
-import time
 from pathlib import Path
+
+from _timing import median_seconds
 
 from mpeg4face.fap import tts
 from mpeg4face.fap.coarticulation import visemes_to_faps
@@ -48,12 +48,7 @@ GERMAN = "Zwölf Boxkämpfer jagen Viktor quer über den großen Sylter Deich."
 
 
 def _median_time(fn, repeats: int) -> float:
-    times = []
-    for _ in range(repeats):
-        t0 = time.perf_counter()
-        fn()
-        times.append(time.perf_counter() - t0)
-    return statistics.median(times)
+    return median_seconds(fn, repeats)
 
 
 def bench_rtf(repeats: int) -> list[tuple[str, float, float, float]]:
