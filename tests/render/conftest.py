@@ -8,16 +8,7 @@ from dataclasses import dataclass, field
 import numpy as np
 import pytest
 
-
-@dataclass(frozen=True)
-class Part:
-    name: str
-    vertex_start: int
-    vertex_stop: int
-    face_start: int
-    face_stop: int
-    rigid: bool
-    color: tuple[float, float, float, float]
+from mpeg4face.assets.head import HeadPart
 
 
 @dataclass(frozen=True)
@@ -27,7 +18,7 @@ class SyntheticHead:
 
     vertices: np.ndarray
     faces: np.ndarray
-    parts: tuple[Part, ...]
+    parts: tuple[HeadPart, ...]
     feature_points: dict[str, int]
     pivots: dict[str, np.ndarray]
     uv: np.ndarray | None = None
@@ -58,8 +49,8 @@ def build_synthetic_head(*, ears: str = "both") -> SyntheticHead:
     vertices = np.vstack([skin.vertices, eyes.vertices])
     faces = np.vstack([skin.faces, eyes.faces + len(skin.vertices)])
     parts = (
-        Part("skin", 0, len(skin.vertices), 0, len(skin.faces), False, (0.85, 0.68, 0.58, 1.0)),
-        Part("eyes", len(skin.vertices), len(vertices), len(skin.faces), len(faces), True,
+        HeadPart("skin", 0, len(skin.vertices), 0, len(skin.faces), False, (0.85, 0.68, 0.58, 1.0)),
+        HeadPart("eyes", len(skin.vertices), len(vertices), len(skin.faces), len(faces), True,
              (0.95, 0.95, 0.95, 1.0)),
     )
     v = vertices
