@@ -49,7 +49,15 @@ from .camera import CAMERA_DISTANCE_MM, Camera, calibrate_camera
 from .estimate import estimate_missing
 from .points import FeaturePoints, fp_sort_key
 from .pose import Pose, check_pose, estimate_pose
-from .rbf import DEFAULT_RBF, RBFWarp, largest_distance, rbf_function
+from .rbf import (
+    DEFAULT_RBF,
+    RBFBasis,
+    RBFSystem,
+    RBFWarp,
+    largest_distance,
+    rbf_basis,
+    rbf_function,
+)
 from .texture import Texture, build_texture
 from .validate import validate_points
 
@@ -86,26 +94,122 @@ def head_diameter(head: HeadModel) -> float:
     return _geometry_cache(head.vertices)["diameter"]
 
 
-def _deformable(head: HeadModel) -> np.ndarray:
-    """(k,) int64 indices of the vertices the RBF warps (all parts that are not rigid)."""
-    entry = _geometry_cache(head.vertices)
-    key = ("deformable", tuple((p.vertex_start, p.vertex_stop) for p in head.parts if p.rigid))
-    if key not in entry:
-        mask = np.ones(len(head.vertices), bool)
-        for p in head.parts:
-            if p.rigid:
-                mask[p.vertex_slice] = False
-        entry[key] = np.flatnonzero(mask)
-    return entry[key]
+#: Prepared plans kept per vertex array (a bench sweeps 10 functions x 4 radii).
+PLAN_CACHE_SIZE = 48
 
 
-def _deformable_tree(head: HeadModel, idx: np.ndarray) -> cKDTree:
-    """A k-d tree of ``head.vertices[idx]``, cached with the vertex array."""
+@dataclass(frozen=True, eq=False)
+class AdaptationPlan:
+    """What adapting one head costs once, not per photo (built by :func:`prepare_adaptation`).
+
+    Everything here depends on the generic head, the control points, the function and the
+    radius, never on a photo: the factorised RBF system of the control vertices, the radial
+    basis at every vertex that moves (deformable vertices, rigid-part anchors and pivots) and
+    the index tables. Each adaptation then solves the system for the photo's displacements and
+    evaluates the basis with one product.
+
+    Attributes
+    ----------
+    controls : the control feature point ids, in order.
+    control_vertices : (k,) int64 unique vertex indices of the controls (sorted).
+    control_inverse : (len(controls),) int64 index into ``control_vertices`` of each control.
+    control_counts : (k,) float64 controls per unique vertex (2.2 and 2.3 share one with closed
+        lips; their marks are averaged).
+    system : the factorised interpolation system (None for calibration only).
+    basis : the basis at the stacked points ``[deformable vertices; rigid anchors; pivots]``.
+    deformable : (d,) int64 indices of the vertices the RBF warps.
+    rigid_parts : (start, stop) vertex ranges of the rigid parts, in the basis's anchor order.
+    pivot_names : the pivots, in the basis's order.
+    fp_ids, fp_vertices : the vertex feature points and their (f,) int64 vertex indices.
+    """
+
+    controls: tuple[str, ...]
+    control_vertices: np.ndarray
+    control_inverse: np.ndarray
+    control_counts: np.ndarray
+    system: RBFSystem | None
+    basis: RBFBasis | None
+    deformable: np.ndarray
+    rigid_parts: tuple[tuple[int, int], ...]
+    pivot_names: tuple[str, ...]
+    fp_ids: tuple[str, ...]
+    fp_vertices: np.ndarray
+
+
+def prepare_adaptation(
+    head: HeadModel,
+    *,
+    controls: Sequence[str] | None = None,
+    rbf: str | None = DEFAULT_RBF,
+    radius: float = DEFAULT_RADIUS,
+) -> AdaptationPlan:
+    """The :class:`AdaptationPlan` of ``head`` for these options, cached with its vertex array.
+
+    :func:`adapt_head` calls it; a batch over many photos gets the cached plan from the first
+    call on (``bench/bench_adapt.py`` reports the first call separately). ``radius`` is the
+    fraction of the head's largest vertex distance.
+    """
+    ctrl = _check_controls(head, head.control_points if controls is None else controls)
+    name = None if rbf is None else rbf_function(rbf).name
     entry = _geometry_cache(head.vertices)
-    key = ("tree", len(idx), int(idx[0]) if len(idx) else -1, int(idx[-1]) if len(idx) else -1)
-    if key not in entry:
-        entry[key] = cKDTree(head.vertices[idx])
-    return entry[key]
+    key = (
+        "plan", ctrl, name, float(radius),
+        tuple((p.name, p.rigid, p.vertex_start, p.vertex_stop) for p in head.parts),
+        tuple((k, v.tobytes()) for k, v in head.pivots.items()),
+        tuple(head.feature_points.items()),
+    )
+    plans = entry.setdefault("plans", {})
+    plan = plans.get(key)
+    if plan is None:
+        plan = _build_plan(head, ctrl, name, radius * entry["diameter"])
+        if len(plans) >= PLAN_CACHE_SIZE:
+            plans.pop(next(iter(plans)))
+        plans[key] = plan
+    return plan
+
+
+def _build_plan(
+    head: HeadModel, ctrl: tuple[str, ...], rbf: str | None, radius_mm: float
+) -> AdaptationPlan:
+    verts = head.vertices
+    fpi = head.feature_points
+    uniq, inverse = np.unique(np.array([fpi[c] for c in ctrl]), return_inverse=True)
+    counts = np.bincount(inverse, minlength=len(uniq)).astype(np.float64)
+    mask = np.ones(len(verts), bool)
+    rigid = [p for p in head.parts if p.rigid]
+    for p in rigid:
+        mask[p.vertex_slice] = False
+    deformable = np.flatnonzero(mask)
+    pivot_names = tuple(head.pivots)
+    system = basis = None
+    if rbf is not None:
+        src = verts[uniq]
+        system = RBFSystem.prepare(src, function=rbf, radius=radius_mm)
+        pts = verts[deformable]
+        extra = [_anchor(head, p) for p in rigid] + [head.pivots[k] for k in pivot_names]
+        if extra:
+            pts = np.concatenate([pts, np.array(extra, dtype=np.float64).reshape(-1, 3)])
+        if len(verts) >= TREE_MIN_VERTICES:
+            tree = cKDTree(pts)
+            basis = rbf_basis(pts, system.centres, function=rbf, radius=radius_mm,
+                              method="tree", tree=tree)
+        else:
+            basis = rbf_basis(pts, system.centres, function=rbf, radius=radius_mm,
+                              method="dense")
+    fp_ids = tuple(fpi)
+    return AdaptationPlan(
+        controls=ctrl,
+        control_vertices=uniq,
+        control_inverse=inverse,
+        control_counts=counts,
+        system=system,
+        basis=basis,
+        deformable=deformable,
+        rigid_parts=tuple((p.vertex_start, p.vertex_stop) for p in rigid),
+        pivot_names=pivot_names,
+        fp_ids=fp_ids,
+        fp_vertices=np.array([fpi[k] for k in fp_ids], dtype=np.int64),
+    )
 
 
 @dataclass(frozen=True, eq=False)
@@ -256,12 +360,13 @@ def adapt_head(
                 f"--radius {radius:g} is outside (0, 2]; it is a fraction of the head's largest "
                 "vertex distance (the paper uses 0.1 to 0.25)"
             )
-    ctrl = _check_controls(head, head.control_points if controls is None else controls)
+    plan = prepare_adaptation(head, controls=controls, rbf=rbf, radius=radius)
+    ctrl = plan.controls
     ears = tuple(head.calibration_ear_points)
     if len(ears) != 2:
         raise InputError(f"head {head.name!r} names {len(ears)} calibration ear points, not 2")
     needed = list(dict.fromkeys((*ctrl, *ears, NOSE_TIP, *OUTER_EYE_CORNERS)))
-    head_fp = head.fp_positions()
+    head_fp = _head_fp_positions(head)
     marked = points
     if any(fp not in points for fp in needed):
         points = estimate_missing(points, needed=needed, head_positions=head_fp)
@@ -286,11 +391,11 @@ def adapt_head(
     fpi = head.feature_points
     camera = calibrate_camera(
         ears3d=verts[[fpi[e] for e in ears]],
-        ears_px=points.array(list(ears)),
+        ears_px=points.array(ears),
         nose3d=verts[fpi[NOSE_TIP]],
         nose_px=points[NOSE_TIP],
         eyes3d=verts[[fpi[e] for e in OUTER_EYE_CORNERS]],
-        eyes_px=points.array(list(OUTER_EYE_CORNERS)),
+        eyes_px=points.array(OUTER_EYE_CORNERS),
         image_size=(w, h),
         distance_mm=camera_distance_mm,
     )
@@ -299,48 +404,45 @@ def adapt_head(
     diameter = head_diameter(head)
     radius_mm = radius * diameter
     new_vertices = verts
-    pivots = dict(head.pivots)
+    pivots = head.pivots
     warp = None
-    if rbf is not None:
+    marks = points.array(ctrl)
+    if plan.system is not None:
         t = time.perf_counter()
-        idx = np.array([fpi[c] for c in ctrl])
-        uniq, inverse = np.unique(idx, return_inverse=True)
-        src = verts[uniq]
-        marks = points.array(list(ctrl))
         # controls on one vertex (e.g. 2.2 and 2.3 with closed lips): their mean mark
-        mark_u = np.zeros((len(uniq), 2))
-        np.add.at(mark_u, inverse, marks)
-        mark_u /= np.bincount(inverse, minlength=len(uniq))[:, None]
+        mark_u = np.zeros((len(plan.control_vertices), 2))
+        np.add.at(mark_u, plan.control_inverse, marks)
+        mark_u /= plan.control_counts[:, None]
+        src = plan.system.centres
         target = camera.back_project(mark_u, src[:, 2])
-        warp = RBFWarp.from_estimate(
-            src, target[:, :2] - src[:, :2], function=rbf, radius=radius_mm
-        )
+        warp = plan.system.solve(target[:, :2] - src[:, :2])
         timings["solve"] = _lap(t)
         t = time.perf_counter()
-        new_vertices = _apply_warp(head, warp)
-        if pivots:
-            names = list(pivots)
-            pv = np.array([pivots[k] for k in names])
-            moved = pv.copy()
-            moved[:, :2] += warp.warp(pv, method="dense")
-            pivots = {k: moved[i] for i, k in enumerate(names)}
+        new_vertices, pivots = _warp_head(head, plan, warp)
         timings["warp"] = _lap(t)
 
     t = time.perf_counter()
-    adapted = head.with_vertices(new_vertices, pivots=pivots, name=f"{head.name}-adapted")
-    positions = adapted.fp_positions()
-    fp_ids = list(positions)
-    proj = camera.project(np.array([positions[k] for k in fp_ids]))
-    projected = {k: proj[i] for i, k in enumerate(fp_ids)}
-    residuals = {c: float(np.linalg.norm(projected[c] - points[c])) for c in ctrl}
+    fp_ids = plan.fp_ids
+    fp_xyz = new_vertices[plan.fp_vertices]
+    if "7.1" in pivots:
+        fp_ids = (*fp_ids, "7.1")
+        fp_xyz = np.concatenate([fp_xyz, pivots["7.1"][None]])
+    proj = camera.project(fp_xyz)
+    projected = dict(zip(fp_ids, proj, strict=True))
+    row = {k: i for i, k in enumerate(fp_ids)}
+    res = np.sqrt(((proj[[row[c] for c in ctrl]] - marks) ** 2).sum(axis=1))
+    residuals = dict(zip(ctrl, res.tolist(), strict=True))
     timings["project"] = _lap(t)
 
     tex = None
     if texture:
         t = time.perf_counter()
-        tex = _texture(adapted, camera, photo, projected)
-        adapted = adapted.with_vertices(adapted.vertices, uv=tex.uv, texture=tex.image)
+        tex = _texture(head, new_vertices, camera, photo, projected)
         timings["texture"] = _lap(t)
+    adapted = head.with_vertices(
+        new_vertices, pivots=pivots, name=f"{head.name}-adapted",
+        uv=None if tex is None else tex.uv, texture=None if tex is None else tex.image,
+    )
     timings["total"] = _lap(t0)
     return Adaptation(
         head=adapted,
@@ -365,31 +467,38 @@ def _lap(t: float) -> float:
     return (time.perf_counter() - t) * 1000.0
 
 
-def _apply_warp(head: HeadModel, warp: RBFWarp, *, method: str = "auto") -> np.ndarray:
-    """New (n, 3) vertices: deformable parts warped in x, y; rigid parts translated.
-
-    ``method``: ``"auto"`` uses the cached k-d tree from :data:`TREE_MIN_VERTICES` vertices on,
-    else the dense evaluation; ``"dense"`` / ``"tree"`` force one (they agree to rounding).
-    """
-    verts = head.vertices
-    out = np.array(verts, dtype=np.float64, copy=True)
-    idx = _deformable(head)
-    if method == "auto":
-        method = "tree" if len(verts) >= TREE_MIN_VERTICES else "dense"
-    pts = verts[idx]
-    if method == "tree":
-        disp = warp.warp(pts, method="tree", tree=_deformable_tree(head, idx))
-    else:
-        disp = warp.warp(pts, method="dense")
-    out[idx, :2] += disp
-    rigid = [p for p in head.parts if p.rigid]
-    if rigid:
-        anchors = np.array([_anchor(head, p) for p in rigid])
-        shift = warp.warp(anchors, method="dense")
-        for p, d in zip(rigid, shift, strict=True):
-            out[p.vertex_slice, :2] += d
+def _warp_head(
+    head: HeadModel, plan: AdaptationPlan, warp: RBFWarp
+) -> tuple[np.ndarray, dict[str, np.ndarray]]:
+    """New (n, 3) vertices (deformable parts warped in x, y; rigid parts translated by the warp
+    at their anchors) and pivots (warped in x, y), by the plan's basis."""
+    disp = plan.basis.evaluate(warp)
+    out = np.array(head.vertices, dtype=np.float64, copy=True)
+    d = len(plan.deformable)
+    out[plan.deformable, :2] += disp[:d]
+    for i, (start, stop) in enumerate(plan.rigid_parts):
+        out[start:stop, :2] += disp[d + i]
     out.setflags(write=False)  # the adapted head takes it without a copy
-    return out
+    first = d + len(plan.rigid_parts)
+    pivots = {}
+    for i, k in enumerate(plan.pivot_names):
+        moved = head.pivots[k].copy()
+        moved[:2] += disp[first + i]
+        pivots[k] = moved
+    return out, pivots
+
+
+def _head_fp_positions(head: HeadModel) -> dict[str, np.ndarray]:
+    """``head.fp_positions()``, read-only and cached with the vertex array."""
+    entry = _geometry_cache(head.vertices)
+    key = ("fp_positions", tuple((k, v.tobytes()) for k, v in head.pivots.items()),
+           tuple(head.feature_points.items()))
+    if key not in entry:
+        table = head.fp_positions()
+        for v in table.values():
+            v.setflags(write=False)
+        entry[key] = table
+    return entry[key]
 
 
 def _anchor(head: HeadModel, part) -> np.ndarray:  # noqa: ANN001
@@ -398,30 +507,47 @@ def _anchor(head: HeadModel, part) -> np.ndarray:  # noqa: ANN001
     return head.vertices[part.vertex_slice].mean(axis=0)
 
 
-def _texture(head: HeadModel, camera: Camera, photo: np.ndarray, projected: dict) -> Texture:
-    n = len(head.vertices)
-    teeth = np.zeros(n, bool)
-    cavity = np.zeros(n, bool)
-    filled = np.ones(len(head.faces), bool)
-    for p in head.parts:
-        if p.name.startswith("teeth"):
-            teeth[p.vertex_slice] = True
-            filled[p.face_slice] = False
-        elif p.name.startswith(("mouth", "tongue")):
-            cavity[p.vertex_slice] = True
-            filled[p.face_slice] = False
+def _texture_masks(head: HeadModel) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+    """(teeth, cavity) (n,) bool vertex masks, (m,) bool faces that may open the photo region
+    and the (k,) int64 skin (non-rigid) vertex indices; cached with the vertex array."""
+    entry = _geometry_cache(head.vertices)
+    key = ("texture_masks", tuple((p.name, p.rigid, p.vertex_start, p.vertex_stop,
+                                   p.face_start, p.face_stop) for p in head.parts))
+    if key not in entry:
+        n = len(head.vertices)
+        teeth = np.zeros(n, bool)
+        cavity = np.zeros(n, bool)
+        filled = np.ones(len(head.faces), bool)
+        for p in head.parts:
+            if p.name.startswith("teeth"):
+                teeth[p.vertex_slice] = True
+                filled[p.face_slice] = False
+            elif p.name.startswith(("mouth", "tongue")):
+                cavity[p.vertex_slice] = True
+                filled[p.face_slice] = False
+        skin = [np.arange(p.vertex_start, p.vertex_stop) for p in head.parts if not p.rigid]
+        skin_idx = np.concatenate(skin) if skin else np.zeros(0, np.int64)
+        for arr in (teeth, cavity, filled, skin_idx):
+            arr.setflags(write=False)
+        entry[key] = (teeth, cavity, filled, skin_idx)
+    return entry[key]
+
+
+def _texture(
+    head: HeadModel, vertices: np.ndarray, camera: Camera, photo: np.ndarray, projected: dict
+) -> Texture:
+    """The texture of ``head`` with its vertices moved to ``vertices`` (n, 3)."""
+    teeth, cavity, filled, skin_idx = _texture_masks(head)
     fpi = head.feature_points
-    front = head.vertices[fpi[NOSE_TIP]] if NOSE_TIP in fpi else None
     axis = None
-    skin = [p for p in head.parts if not p.rigid]
-    if front is not None and skin:
-        sv = np.concatenate([head.vertices[p.vertex_slice] for p in skin])
+    if NOSE_TIP in fpi and len(skin_idx):
+        sv = vertices[skin_idx]
         neck = sv[sv[:, 1] <= np.quantile(sv[:, 1], 0.05)].mean(axis=0)
-        axis = (front, neck)
+        axis = (vertices[fpi[NOSE_TIP]], neck)
     with warnings.catch_warnings():
         warnings.simplefilter("ignore", RuntimeWarning)
         return build_texture(
-            head.vertices, head.faces, camera, photo, projected,
+            vertices, head.faces, camera, photo, projected,
             filled_faces=filled, teeth_vertices=teeth, cavity_vertices=cavity,
             axis_points=axis,
         )

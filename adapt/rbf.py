@@ -194,16 +194,70 @@ class RBFWarp:
         ``radius`` is the support radius in mm (the caller turns the paper's fraction of the
         head's largest vertex distance into mm). Raises :class:`InputError` when the centres
         cannot carry the affine term (fewer than 4, or all in one plane) or when the system is
-        singular (two centres at the same place).
+        singular (two centres at the same place). To solve for many value sets with the same
+        centres, prepare the :class:`RBFSystem` once and call its :meth:`~RBFSystem.solve`.
+        """
+        return RBFSystem.prepare(src, function=function, radius=radius).solve(dst_displacements)
+
+    def warp(
+        self, points: np.ndarray, *, method: str = "auto", tree: cKDTree | None = None
+    ) -> np.ndarray:
+        """(m, k) float64 interpolated values at ``points`` (m, 3) mm.
+
+        ``method``: ``"dense"`` evaluates all (m, n) distances; ``"tree"`` evaluates only pairs
+        within the support, found with a k-d tree of ``points`` (pass ``tree``, built on exactly
+        these points, to reuse one); ``"auto"`` picks ``"tree"`` above
+        :data:`DENSE_PAIR_LIMIT` pairs. To evaluate many warps at the same points, build the
+        :class:`RBFBasis` once (:func:`rbf_basis`) and call its :meth:`~RBFBasis.evaluate`.
+        """
+        basis = rbf_basis(points, self.centres, function=self.function,
+                          radius=self.radius_mm, method=method, tree=tree)
+        return basis.evaluate(self)
+
+    def residual(self, values: np.ndarray) -> float:
+        """Largest |warp(centres) - values|: how exactly the centres are reproduced."""
+        vals = np.asarray(values, dtype=np.float64).reshape(len(self.centres), -1)
+        return float(np.abs(self.warp(self.centres, method="dense") - vals).max())
+
+
+@dataclass(frozen=True, eq=False)
+class RBFSystem:
+    """The interpolation system of fixed centres, function and radius, inverted once.
+
+    The block matrix ``[[A, P], [P^T, 0]]`` depends on the centres only, never on the values.
+    Adapting one generic head to many photos solves the same system (the head's control
+    vertices) for each photo's displacements, so :meth:`prepare` checks and inverts it once and
+    :meth:`solve` costs two small products (the second one a step of iterative refinement,
+    which brings the solution to the accuracy of an LU solve; the residual is checked).
+    NumPy only: SciPy's LAPACK runs on a second OpenBLAS whose idle threads compete with
+    NumPy's for the cores, which measured 10 to 40 times slower for this 22 x 22 solve.
+
+    Attributes
+    ----------
+    function : the radial function's name.
+    radius_mm : support radius rho in mm.
+    centres : (n, 3) float64 centres, mm (read-only).
+    matrix : (n + 4, n + 4) float64 system matrix (read-only).
+    """
+
+    function: str
+    radius_mm: float
+    centres: np.ndarray
+    matrix: np.ndarray
+    _inverse: np.ndarray
+
+    @classmethod
+    def prepare(
+        cls, centres: np.ndarray, *, function: str = DEFAULT_RBF, radius: float
+    ) -> RBFSystem:
+        """Check and invert the system for ``centres`` (n, 3) mm.
+
+        Raises :class:`InputError` for a non-positive radius, fewer than 4 centres, centres in
+        one plane (the affine term is then not determined) and a singular matrix.
         """
         phi = rbf_function(function)
-        src = np.asarray(src, dtype=np.float64).reshape(-1, 3)
-        values = np.asarray(dst_displacements, dtype=np.float64)
-        if values.ndim == 1:
-            values = values[:, None]
+        src = np.asarray(centres, dtype=np.float64).reshape(-1, 3)
         n = len(src)
-        if values.shape[0] != n:
-            raise ValueError(f"{n} centres but {values.shape[0]} rows of values")
         if not radius > 0:
             raise InputError(f"RBF support radius must be positive, got {radius!r} mm")
         if n < 4:
@@ -218,78 +272,131 @@ class RBFWarp:
                 "determined; choose control points spread in depth (eyes, nose tip, ears, chin)"
             )
         d = np.linalg.norm(src[:, None, :] - src[None, :, :], axis=-1)
-        a = phi(d / radius)
         system = np.zeros((n + 4, n + 4))
-        system[:n, :n] = a
+        system[:n, :n] = phi(d / radius)
         system[:n, n:] = p
         system[n:, :n] = p.T
+        try:
+            inverse = np.linalg.inv(system)
+        except np.linalg.LinAlgError:
+            inverse = None
+        if inverse is None or not np.all(np.isfinite(inverse)):
+            raise _singular(phi.name)
+        for arr in (src, system, inverse):
+            arr.setflags(write=False)
+        return cls(phi.name, float(radius), src, system, inverse)
+
+    def solve(self, values: np.ndarray) -> RBFWarp:
+        """The interpolant taking the centres to ``values`` ((n,) or (n, k) float64).
+
+        Checks the solution: the system must be reproduced to 1e-8 of the largest value, else
+        the system is (numerically) singular and an InputError says so.
+        """
+        values = np.asarray(values, dtype=np.float64)
+        if values.ndim == 1:
+            values = values[:, None]
+        n = len(self.centres)
+        if values.shape[0] != n:
+            raise ValueError(f"{n} centres but {values.shape[0]} rows of values")
         rhs = np.zeros((n + 4, values.shape[1]))
         rhs[:n] = values
-        try:
-            sol = np.linalg.solve(system, rhs)
-        except np.linalg.LinAlgError:
-            sol = None
+        sol = self._inverse @ rhs
+        sol += self._inverse @ (rhs - self.matrix @ sol)  # one step of iterative refinement
         scale = max(1.0, float(np.abs(values).max()))
-        if sol is None or not np.all(np.isfinite(sol)) or (
-            np.abs(system @ sol - rhs).max() > 1e-8 * scale
-        ):
-            raise InputError(
-                f"the RBF system for {function} is singular (two control points at the same "
-                "vertex?); use distinct control points or a positive definite function such as "
-                f"{DEFAULT_RBF}"
+        if not np.all(np.isfinite(sol)) or np.abs(self.matrix @ sol - rhs).max() > 1e-8 * scale:
+            raise _singular(self.function)
+        sol.setflags(write=False)
+        return RBFWarp(self.function, self.radius_mm, self.centres, sol[:n], sol[n:])
+
+
+def _singular(function: str) -> InputError:
+    return InputError(
+        f"the RBF system for {function} is singular (two control points at the same "
+        "vertex?); use distinct control points or a positive definite function such as "
+        f"{DEFAULT_RBF}"
+    )
+
+
+@dataclass(frozen=True, eq=False)
+class RBFBasis:
+    """The radial basis at fixed evaluation points: ``phi(|p_i - c_j| / rho)``.
+
+    Evaluating a warp is then one product, ``phi @ weights + [1, p] @ affine``: adapting one
+    generic head to many photos evaluates different warps (one per photo) at the same vertices
+    against the same centres.
+
+    Attributes
+    ----------
+    function, radius_mm : as the warps it evaluates.
+    centres : (n, 3) float64 centres, mm.
+    points : (m, 3) float64 evaluation points, mm.
+    phi : (m, n) float64, a dense array or (from the k-d tree path) a ``scipy.sparse`` CSR
+        matrix holding only the pairs within the support.
+    """
+
+    function: str
+    radius_mm: float
+    centres: np.ndarray
+    points: np.ndarray
+    phi: object
+
+    def evaluate(self, warp: RBFWarp) -> np.ndarray:
+        """(m, k) float64 values of ``warp`` at the points (same function, radius, centres)."""
+        if (warp.function != self.function or warp.radius_mm != self.radius_mm or (
+                warp.centres is not self.centres and not np.array_equal(warp.centres,
+                                                                        self.centres))):
+            raise ValueError(
+                f"the basis is of {self.function} r={self.radius_mm:g} mm on its own centres; "
+                f"the warp is {warp.function} r={warp.radius_mm:g} mm"
             )
-        for arr in (sol,):
-            arr.setflags(write=False)
-        return cls(
-            function=phi.name,
-            radius_mm=float(radius),
-            centres=_readonly(src),
-            weights=sol[:n],
-            affine=sol[n:],
-        )
-
-    def warp(
-        self, points: np.ndarray, *, method: str = "auto", tree: cKDTree | None = None
-    ) -> np.ndarray:
-        """(m, k) float64 interpolated values at ``points`` (m, 3) mm.
-
-        ``method``: ``"dense"`` evaluates all (m, n) distances; ``"tree"`` evaluates only pairs
-        within the support, found with a k-d tree of ``points`` (pass ``tree``, built on exactly
-        these points, to reuse one); ``"auto"`` picks ``"tree"`` above
-        :data:`DENSE_PAIR_LIMIT` pairs.
-        """
-        pts = np.asarray(points, dtype=np.float64).reshape(-1, 3)
-        phi = RBF_FUNCTIONS[self.function]
-        out = pts @ self.affine[1:] + self.affine[0]
-        n = len(self.centres)
-        if method == "auto":
-            method = "tree" if len(pts) * n > DENSE_PAIR_LIMIT else "dense"
-        if method == "dense":
-            r = cdist(pts, self.centres)
-            r *= 1.0 / self.radius_mm
-            out += phi(r) @ self.weights
-            return out
-        if method != "tree":
-            raise ValueError(f"unknown method {method!r}; use 'auto', 'dense' or 'tree'")
-        if tree is None:
-            tree = cKDTree(pts)
-        lists = tree.query_ball_point(self.centres, self.radius_mm)
-        counts = np.fromiter((len(x) for x in lists), dtype=np.intp, count=n)
-        if counts.sum() == 0:
-            return out
-        rows = np.concatenate([np.asarray(x, dtype=np.intp) for x in lists])
-        cols = np.repeat(np.arange(n), counts)
-        diff = pts[rows] - self.centres[cols]
-        r = np.sqrt(np.einsum("pk,pk->p", diff, diff)) / self.radius_mm
-        contrib = phi(r)[:, None] * self.weights[cols]
-        for col in range(out.shape[1]):
-            out[:, col] += np.bincount(rows, weights=contrib[:, col], minlength=len(pts))
+        out = self.points @ warp.affine[1:]
+        out += warp.affine[0]
+        out += self.phi @ warp.weights
         return out
 
-    def residual(self, values: np.ndarray) -> float:
-        """Largest |warp(centres) - values|: how exactly the centres are reproduced."""
-        vals = np.asarray(values, dtype=np.float64).reshape(len(self.centres), -1)
-        return float(np.abs(self.warp(self.centres, method="dense") - vals).max())
+
+def rbf_basis(
+    points: np.ndarray,
+    centres: np.ndarray,
+    *,
+    function: str = DEFAULT_RBF,
+    radius: float,
+    method: str = "auto",
+    tree: cKDTree | None = None,
+) -> RBFBasis:
+    """The :class:`RBFBasis` of ``points`` (m, 3) against ``centres`` (n, 3), mm.
+
+    ``method``: ``"dense"`` evaluates all (m, n) distances; ``"tree"`` evaluates only pairs
+    within the support ``radius``, found with a k-d tree of ``points`` (pass ``tree``, built on
+    exactly these points, to reuse one), into a sparse matrix; ``"auto"`` picks ``"tree"`` above
+    :data:`DENSE_PAIR_LIMIT` pairs. Both give the same numbers.
+    """
+    phi = RBF_FUNCTIONS[rbf_function(function).name]
+    pts = np.asarray(points, dtype=np.float64).reshape(-1, 3)
+    ctr = np.asarray(centres, dtype=np.float64).reshape(-1, 3)
+    n = len(ctr)
+    if method == "auto":
+        method = "tree" if len(pts) * n > DENSE_PAIR_LIMIT else "dense"
+    if method == "dense":
+        r = cdist(pts, ctr)
+        r *= 1.0 / radius
+        values = phi(r)
+    elif method == "tree":
+        from scipy.sparse import csr_matrix
+
+        if tree is None:
+            tree = cKDTree(pts)
+        lists = tree.query_ball_point(ctr, radius)
+        counts = np.fromiter((len(x) for x in lists), dtype=np.intp, count=n)
+        rows = (np.concatenate([np.asarray(x, dtype=np.intp) for x in lists]) if counts.sum()
+                else np.zeros(0, np.intp))
+        cols = np.repeat(np.arange(n), counts)
+        diff = pts[rows] - ctr[cols]
+        r = np.sqrt(np.einsum("pk,pk->p", diff, diff)) / radius
+        values = csr_matrix((phi(r), (rows, cols)), shape=(len(pts), n))
+    else:
+        raise ValueError(f"unknown method {method!r}; use 'auto', 'dense' or 'tree'")
+    return RBFBasis(phi.name, float(radius), ctr, pts, values)
 
 
 def _readonly(arr: np.ndarray) -> np.ndarray:

@@ -258,21 +258,30 @@ class HeadModel:
         v = np.asarray(new_vertices, dtype=np.float64)
         if v.shape != self.vertices.shape:
             raise ValueError(f"new vertices must be {self.vertices.shape}, got {v.shape}")
-        return HeadModel(
-            vertices=v,
-            faces=self.faces,
-            parts=self.parts,
-            feature_points=self.feature_points,
-            pivots=self.pivots if pivots is None else dict(pivots),
-            control_points=self.control_points,
-            control_reasons=self.control_reasons,
-            calibration_ear_points=self.calibration_ear_points,
-            regions=self.regions,
-            uv=self.uv if uv is None else uv,
-            texture=self.texture if texture is None else texture,
-            vertex_colors=self.vertex_colors,
-            name=self.name if name is None else name,
-        )
+        n = len(v)
+        changes: dict[str, object] = {"vertices": _readonly(v)}
+        if pivots is not None:
+            changes["pivots"] = {
+                str(k): _readonly(np.asarray(p, dtype=np.float64).reshape(3))
+                for k, p in pivots.items()
+            }
+        if uv is not None:
+            uv = _readonly(np.asarray(uv, dtype=np.float64))
+            if uv.shape != (n, 2):
+                raise ValueError(f"uv must be ({n}, 2), got {uv.shape}")
+            changes["uv"] = uv
+        if texture is not None:
+            tex = _readonly(np.asarray(texture))
+            if tex.ndim != 3 or tex.shape[2] != 3 or tex.dtype != np.uint8:
+                raise ValueError("texture must be (h, w, 3) uint8")
+            changes["texture"] = tex
+        if name is not None:
+            changes["name"] = str(name)
+        # every other field was checked and frozen when this head was made: share it
+        out = object.__new__(HeadModel)
+        out.__dict__.update(self.__dict__)
+        out.__dict__.update(changes)
+        return out
 
     def to_trimesh_scene(self):
         """A ``trimesh.Scene`` with one geometry per part (named as the parts)."""

@@ -9,12 +9,12 @@ import pytest
 import trimesh
 
 from mpeg4face.adapt import adaptation as adaptation_module
-from mpeg4face.adapt.adaptation import adapt_head, head_diameter
+from mpeg4face.adapt.adaptation import adapt_head, head_diameter, prepare_adaptation
 from mpeg4face.adapt.camera import Camera
 from mpeg4face.adapt.estimate import DEFAULT_NEEDED, TYPICAL_HEAD_FP_MM
 from mpeg4face.adapt.points import FeaturePoints
 from mpeg4face.adapt.pose import rotation_from_angles
-from mpeg4face.adapt.rbf import RBF_FUNCTIONS, largest_distance
+from mpeg4face.adapt.rbf import RBF_FUNCTIONS, largest_distance, rbf_basis
 from mpeg4face.assets.head import HeadModel, HeadPart
 from mpeg4face.fap.errors import InputError
 
@@ -123,12 +123,18 @@ def test_rigid_parts_move_rigidly_and_pivots_follow():
         np.testing.assert_allclose(a.head.pivots[name], expect, atol=1e-12)
 
 
-def test_tree_path_equals_dense_path_on_the_small_head():
+def test_tree_basis_equals_dense_basis_on_the_small_head():
     a = adapt_head(HEAD, PHOTO, POINTS, texture=False)
-    dense = adaptation_module._apply_warp(HEAD, a.warp, method="dense")
-    tree = adaptation_module._apply_warp(HEAD, a.warp, method="tree")
+    plan = prepare_adaptation(HEAD)
+    assert isinstance(plan.basis.phi, np.ndarray)  # the small head took the dense path
+    opts = {"function": a.warp.function, "radius": a.warp.radius_mm}
+    dense = rbf_basis(plan.basis.points, a.warp.centres, method="dense", **opts).evaluate(a.warp)
+    tree = rbf_basis(plan.basis.points, a.warp.centres, method="tree", **opts).evaluate(a.warp)
     assert np.abs(dense - tree).max() < 1e-9
-    np.testing.assert_array_equal(dense, a.head.vertices)  # the small head took the dense path
+    d = len(plan.deformable)
+    np.testing.assert_array_equal(a.head.vertices[plan.deformable, :2],
+                                  HEAD.vertices[plan.deformable, :2] + dense[:d])
+    np.testing.assert_array_equal(a.head.vertices[:, 2], HEAD.vertices[:, 2])
 
 
 def test_subdivided_head_takes_the_tree_path_and_agrees(monkeypatch):
@@ -143,13 +149,13 @@ def test_subdivided_head_takes_the_tree_path_and_agrees(monkeypatch):
     )
     assert head_diameter(big) == pytest.approx(head_diameter(HEAD.with_vertices(HEAD.vertices)))
     calls = []
-    real = adaptation_module.RBFWarp.warp
+    real = adaptation_module.rbf_basis
 
-    def spy(self, points, *, method="auto", tree=None):
-        calls.append(method)
-        return real(self, points, method=method, tree=tree)
+    def spy(points, centres, **options):
+        calls.append(options["method"])
+        return real(points, centres, **options)
 
-    monkeypatch.setattr(adaptation_module.RBFWarp, "warp", spy)
+    monkeypatch.setattr(adaptation_module, "rbf_basis", spy)
     small_skin = HeadModel(
         vertices=HEAD.part_vertices("skin"), faces=HEAD.part_faces("skin"),
         parts=(HeadPart("skin", 0, skin.vertex_count, 0, skin.face_count, False, skin.color),),
@@ -157,10 +163,31 @@ def test_subdivided_head_takes_the_tree_path_and_agrees(monkeypatch):
         control_points=HEAD.control_points, calibration_ear_points=HEAD.calibration_ear_points,
     )
     a_big = adapt_head(big, PHOTO, POINTS, texture=False)
-    assert "tree" in calls
+    assert calls == ["tree"]
+    assert not isinstance(prepare_adaptation(big).basis.phi, np.ndarray)  # sparse
     a_small = adapt_head(small_skin, PHOTO, POINTS, texture=False)
+    assert calls == ["tree", "dense"]
     n = skin.vertex_count
     np.testing.assert_allclose(a_big.head.vertices[:n], a_small.head.vertices, atol=1e-9)
+
+
+def test_the_plan_is_prepared_once_per_head_and_options():
+    plan = prepare_adaptation(HEAD)
+    assert prepare_adaptation(HEAD) is plan
+    assert prepare_adaptation(HEAD, radius=0.15) is not plan
+    assert prepare_adaptation(HEAD, rbf="phi_2_2") is not plan
+    other = prepare_adaptation(HEAD, controls=HEAD.control_points[:-1])
+    assert other is not plan and other.controls == tuple(HEAD.control_points[:-1])
+    assert prepare_adaptation(HEAD, rbf=None).system is None
+    # a head with the same vertices but other pivots gets its own plan
+    moved = {k: p + 1.0 for k, p in HEAD.pivots.items()}
+    assert prepare_adaptation(HEAD.with_vertices(HEAD.vertices, pivots=moved)) is not plan
+    # the plan's basis reproduces the solved warp exactly at the control vertices
+    a = adapt_head(HEAD, PHOTO, POINTS, texture=False)
+    rows = np.searchsorted(plan.deformable, plan.control_vertices)
+    np.testing.assert_array_equal(plan.deformable[rows], plan.control_vertices)
+    np.testing.assert_allclose(plan.basis.evaluate(a.warp)[rows],
+                               a.warp.warp(a.warp.centres, method="dense"), atol=1e-9)
 
 
 def test_largest_distance_is_cached_per_head():

@@ -9,8 +9,10 @@ from numpy.polynomial import Polynomial
 from mpeg4face.adapt.rbf import (
     DEFAULT_RBF,
     RBF_FUNCTIONS,
+    RBFSystem,
     RBFWarp,
     largest_distance,
+    rbf_basis,
     rbf_function,
 )
 from mpeg4face.fap.errors import InputError
@@ -162,3 +164,24 @@ def test_largest_distance_matches_brute_force():
     brute = np.linalg.norm(pts[:, None] - pts[None], axis=-1).max()
     assert largest_distance(pts) == pytest.approx(brute, rel=1e-12)
     assert largest_distance(np.array([[0.0, 0, 0], [3.0, 4.0, 0]])) == pytest.approx(5.0)
+
+
+def test_a_prepared_system_solves_like_from_estimate_and_checks_its_basis():
+    src, disp = _controls()
+    system = RBFSystem.prepare(src, function="phi_2_1", radius=60.0)
+    warp = system.solve(disp)
+    ref = RBFWarp.from_estimate(src, disp, function="phi_2_1", radius=60.0)
+    np.testing.assert_allclose(warp.weights, ref.weights, atol=1e-12)
+    np.testing.assert_allclose(warp.affine, ref.affine, atol=1e-12)
+    assert np.abs(warp.warp(src) - disp).max() < 1e-9
+    # a second solve with other values reuses the factorisation
+    warp2 = system.solve(2.0 * disp)
+    np.testing.assert_allclose(warp2.weights, 2.0 * warp.weights, atol=1e-12)
+    pts = np.random.default_rng(5).normal(size=(50, 3)) * 40.0
+    basis = rbf_basis(pts, src, function="phi_2_1", radius=60.0)
+    np.testing.assert_allclose(basis.evaluate(warp), warp.warp(pts), atol=1e-12)
+    other = RBFWarp.from_estimate(src, disp, function="phi_2_2", radius=60.0)
+    with pytest.raises(ValueError, match="basis is of phi_2_1"):
+        basis.evaluate(other)
+    with pytest.raises(InputError, match="singular"):
+        RBFSystem.prepare(np.vstack([src, src[:1]]), function="phi_2_1", radius=60.0)
