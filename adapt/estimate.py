@@ -28,6 +28,7 @@ generic head when it loads, else :data:`TYPICAL_HEAD_FP_MM`.
 
 from __future__ import annotations
 
+import math
 from collections.abc import Iterable, Mapping
 from dataclasses import dataclass
 
@@ -187,27 +188,31 @@ class Similarity2D:
 
     def inverse(self, q: np.ndarray) -> np.ndarray:
         q = np.asarray(q, dtype=np.float64)
-        return (q - self.translation) @ np.linalg.inv(self.matrix).T
+        # (scale R)^-1 = R^T / scale
+        return (q - self.translation) @ (self.matrix / (self.scale * self.scale))
 
     @classmethod
     def from_estimate(cls, src: np.ndarray, dst: np.ndarray) -> Similarity2D:
-        """Least-squares similarity taking (n, 2) ``src`` onto (n, 2) ``dst`` (Umeyama 1991)."""
+        """Least-squares similarity taking (n, 2) ``src`` onto (n, 2) ``dst`` (no reflection).
+
+        In complex numbers ``z' = a z + t``: with both sets centred, ``a = sum(conj(z) z') /
+        sum(|z|^2)``, whose modulus is the scale and argument the angle (the 2-D case of
+        Umeyama 1991, in closed form).
+        """
         src = np.asarray(src, dtype=np.float64).reshape(-1, 2)
         dst = np.asarray(dst, dtype=np.float64).reshape(-1, 2)
-        ms, md = src.mean(axis=0), dst.mean(axis=0)
-        a, b = src - ms, dst - md
-        var = (a**2).sum() / len(a)
-        if len(a) < 2 or var <= 0 or not (b**2).sum() > 0:
+        a = src - src.mean(axis=0)
+        b = dst - dst.mean(axis=0)
+        var = float((a * a).sum())
+        if len(a) < 2 or var <= 0 or not float((b * b).sum()) > 0:
             raise ValueError("need two distinct points")
-        cov = b.T @ a / len(a)
-        u, d, vt = np.linalg.svd(cov)
-        sgn = np.ones(2)
-        if np.linalg.det(u) * np.linalg.det(vt) < 0:
-            sgn[1] = -1.0
-        rot = u @ np.diag(sgn) @ vt
-        scale = float((d * sgn).sum() / var)
-        angle = float(np.arctan2(rot[1, 0], rot[0, 0]))
-        t = md - scale * rot @ ms
+        re = float((a * b).sum())
+        im = float((a[:, 0] * b[:, 1] - a[:, 1] * b[:, 0]).sum())
+        scale = math.hypot(re, im) / var
+        angle = math.atan2(im, re)
+        c, s = math.cos(angle), math.sin(angle)
+        ms, md = src.mean(axis=0), dst.mean(axis=0)
+        t = md - scale * np.array([c * ms[0] - s * ms[1], s * ms[0] + c * ms[1]])
         return cls(scale, angle, t)
 
 
@@ -249,6 +254,14 @@ def fit_head_similarity(
     return sim, anchors
 
 
+def _positions(table: Mapping[str, object]) -> Mapping[str, np.ndarray]:
+    """``table`` with (3,) float64 array values (itself when they already are)."""
+    if all(type(v) is np.ndarray and v.shape == (3,) and v.dtype == np.float64
+           for v in table.values()):
+        return table
+    return {k: np.asarray(v, dtype=np.float64).reshape(3) for k, v in table.items()}
+
+
 def estimate_missing(
     points: FeaturePoints,
     *,
@@ -267,13 +280,11 @@ def estimate_missing(
     The rule is in the module docstring. Raises InputError when a needed id is unknown to the
     generic head or fewer than 3 marked points are known to it.
     """
-    head = default_head_positions() if head_positions is None else {
-        k: np.asarray(v, dtype=np.float64).reshape(3) for k, v in head_positions.items()
-    }
     needed = default_needed() if needed is None else tuple(needed)
     missing = sorted({fp for fp in needed if fp not in points}, key=fp_sort_key)
     if not missing:
         return points
+    head = default_head_positions() if head_positions is None else _positions(head_positions)
     unknown = [fp for fp in missing if fp not in head]
     if unknown:
         raise InputError(

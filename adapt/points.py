@@ -14,16 +14,21 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
+from mpeg4face.fap.arrays import is_frozen
+
 #: Valid feature point ids: MPEG-4 groups 2 to 11, ``"<group>.<index>"``.
 FP_ID_RE = re.compile(r"^(?:[2-9]|1[01])\.(?:[1-9]|1[0-5])$")
 
 
 def _frozen_points(mapping: Mapping[str, object]) -> dict[str, np.ndarray]:
+    """id -> read-only (2,) float64 copies; arrays that already are that are shared."""
     pts = {}
     for key, value in mapping.items():
-        arr = np.asarray(value, dtype=np.float64).reshape(2).copy()
-        arr.setflags(write=False)
-        pts[str(key)] = arr
+        if (type(value) is not np.ndarray or value.shape != (2,) or value.dtype != np.float64
+                or not is_frozen(value)):
+            value = np.array(value, dtype=np.float64).reshape(2)
+            value.setflags(write=False)
+        pts[str(key)] = value
     return pts
 
 
@@ -56,6 +61,7 @@ class FeaturePoints:
         if self.image_size is not None:
             w, h = self.image_size
             object.__setattr__(self, "image_size", (int(w), int(h)))
+        object.__setattr__(self, "_ids", tuple(sorted(self.points, key=fp_sort_key)))
 
     def __contains__(self, fp: str) -> bool:
         return fp in self.points
@@ -68,11 +74,12 @@ class FeaturePoints:
 
     def ids(self) -> list[str]:
         """Feature point ids, sorted by group then index (2.1, 2.2, ..., 11.6)."""
-        return sorted(self.points, key=fp_sort_key)
+        return list(self._ids)
 
     def marked_ids(self) -> list[str]:
         """Ids that were marked (not estimated), sorted."""
-        return [i for i in self.ids() if i not in self.estimated]
+        est = self.estimated
+        return [i for i in self._ids if i not in est]
 
     def array(self, ids: Iterable[str]) -> np.ndarray:
         """(len(ids), 2) float64 positions of ``ids``, in order."""
@@ -83,12 +90,14 @@ class FeaturePoints:
     ) -> FeaturePoints:
         """A copy with ``new`` points added (or replaced); ``estimated`` ids are flagged."""
         pts = dict(self.points)
-        pts.update(new)
-        est = (set(self.estimated) - set(new)) | set(estimated)
-        return FeaturePoints(
-            pts, estimated=frozenset(est), source=self.source, image_size=self.image_size,
-            landmarks=self.landmarks,
-        )
+        pts.update(_frozen_points(new))
+        est = (set(self.estimated) - set(new)) | {str(e) for e in estimated}
+        # this instance's points and landmarks are already checked and frozen: share them
+        out = object.__new__(FeaturePoints)
+        out.__dict__.update(self.__dict__)
+        out.__dict__.update(points=pts, estimated=frozenset(est),
+                            _ids=tuple(sorted(pts, key=fp_sort_key)))
+        return out
 
     def without(self, ids: Iterable[str]) -> FeaturePoints:
         """A copy without ``ids`` (for held-out tests and benches)."""

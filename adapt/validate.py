@@ -17,7 +17,9 @@
 
 from __future__ import annotations
 
+import functools
 import itertools
+import math
 import warnings
 from collections.abc import Iterable
 
@@ -55,6 +57,17 @@ def _may_touch(a: str, b: str) -> bool:
     )
 
 
+@functools.lru_cache(maxsize=256)
+def _touch_matrix(ids: tuple[str, ...]) -> np.ndarray:
+    """(k, k) bool: which pairs of ``ids`` may coincide (:func:`_may_touch`); read-only."""
+    lips = np.array([i in _LIPS for i in ids])
+    left = np.array([i in _LEFT_LIDS for i in ids])
+    right = np.array([i in _RIGHT_LIDS for i in ids])
+    out = np.outer(lips, lips) | np.outer(left, left) | np.outer(right, right)
+    out.setflags(write=False)
+    return out
+
+
 def _name(fp: str) -> str:
     return f"{fp} ({_NAMES[fp]})" if fp in _NAMES else fp
 
@@ -89,18 +102,22 @@ def validate_points(
             "estimate_missing)",
             path=src,
         )
-    for fp in points.ids():
-        if not np.isfinite(points[fp]).all():
-            raise InputError(
-                f"point {fp} has a non-finite coordinate {points[fp].tolist()}", path=src
-            )
+    ids = points.ids()
+    xy_all = points.array(ids)
+    finite = np.isfinite(xy_all).all(axis=1)
+    if not finite.all():
+        fp = ids[int(np.argmin(finite))]
+        raise InputError(
+            f"point {fp} has a non-finite coordinate {points[fp].tolist()}", path=src
+        )
     size = image_size if image_size is not None else points.image_size
     if size is not None:
         w, h = size
-        for fp in points.ids():
-            x, y = points[fp]
-            if -0.5 <= x <= w - 0.5 and -0.5 <= y <= h - 0.5:
-                continue
+        inside = ((xy_all[:, 0] >= -0.5) & (xy_all[:, 0] <= w - 0.5)
+                  & (xy_all[:, 1] >= -0.5) & (xy_all[:, 1] <= h - 0.5))
+        for i in np.flatnonzero(~inside):
+            fp = ids[i]
+            x, y = xy_all[i]
             msg = (
                 f"point {_name(fp)} at ({x:.1f}, {y:.1f}) lies outside the {w}x{h} image"
             )
@@ -113,20 +130,28 @@ def validate_points(
                 path=src,
             )
     marked = points.marked_ids()
-    for a, b in itertools.combinations(marked, 2):
-        if _may_touch(a, b):
-            continue
-        d = float(np.linalg.norm(points[a] - points[b]))
-        if d < coincident_px:
+    xy = points.array(marked)
+    if len(xy) >= 2:
+        # all pairs at once; the first offending pair in itertools.combinations order
+        d = np.sqrt(((xy[:, None, :] - xy[None, :, :]) ** 2).sum(axis=-1))
+        close = np.triu(d < coincident_px, k=1) & ~_touch_matrix(tuple(marked))
+        if close.any():
+            i, j = np.argwhere(close)[0]
+            a, b = marked[i], marked[j]
             raise InputError(
-                f"points {a} and {b} coincide ({d:.2f} px apart at {points[a].round(1).tolist()}); "
-                "each feature point must be marked at its own place",
+                f"points {a} and {b} coincide ({d[i, j]:.2f} px apart at "
+                f"{points[a].round(1).tolist()}); each feature point must be marked at its own "
+                "place",
                 path=src,
             )
-    xy = points.array(marked)
     if len(xy) >= 3:
-        sv = np.linalg.svd(xy - xy.mean(axis=0), compute_uv=False)
-        if sv[0] == 0 or sv[1] / sv[0] < 0.02:
+        # singular values of the centred points: square roots of the 2 x 2 scatter's eigenvalues
+        c = xy - xy.mean(axis=0)
+        sxx, syy, sxy = float(c[:, 0] @ c[:, 0]), float(c[:, 1] @ c[:, 1]), float(c[:, 0] @ c[:, 1])
+        half_tr = 0.5 * (sxx + syy)
+        root = math.sqrt(max(half_tr * half_tr - (sxx * syy - sxy * sxy), 0.0))
+        big, small = half_tr + root, max(half_tr - root, 0.0)
+        if big == 0 or math.sqrt(small / big) < 0.02:
             raise InputError(
                 f"the {len(xy)} marked points lie on one line: a degenerate configuration, not "
                 "a face; check the file's coordinates",
