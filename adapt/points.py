@@ -26,7 +26,7 @@ def _frozen_points(mapping: Mapping[str, object]) -> dict[str, np.ndarray]:
     for key, value in mapping.items():
         if (type(value) is not np.ndarray or value.shape != (2,) or value.dtype != np.float64
                 or not is_frozen(value)):
-            value = np.array(value, dtype=np.float64).reshape(2)
+            value = np.array(value, dtype=np.float64).reshape(2).copy()
             value.setflags(write=False)
         pts[str(key)] = value
     return pts

@@ -38,6 +38,24 @@ def test_similarity_recovers_itself():
     np.testing.assert_allclose(fit.inverse(sim(src)), src, atol=1e-12)
 
 
+def test_closed_form_similarity_equals_umeyama_svd_on_noisy_points():
+    rng = np.random.default_rng(7)
+    for _ in range(20):
+        src = rng.normal(size=(12, 2)) * 30.0
+        sim = Similarity2D(rng.uniform(0.5, 4.0), rng.uniform(-3.0, 3.0), rng.normal(size=2))
+        dst = sim(src) + rng.normal(size=src.shape)
+        fit = Similarity2D.from_estimate(src, dst)
+        # the reference: Umeyama's SVD solution, restricted to a proper rotation
+        a, b = src - src.mean(axis=0), dst - dst.mean(axis=0)
+        u, d, vt = np.linalg.svd(b.T @ a / len(a))
+        sgn = np.array([1.0, np.sign(np.linalg.det(u) * np.linalg.det(vt))])
+        rot = u @ np.diag(sgn) @ vt
+        scale = (d * sgn).sum() / ((a**2).sum() / len(a))
+        np.testing.assert_allclose(fit.matrix, scale * rot, atol=1e-10)
+        np.testing.assert_allclose(fit(src), scale * src @ rot.T + (dst.mean(axis=0) - scale
+                                   * rot @ src.mean(axis=0)), atol=1e-9)
+
+
 def test_frontal_orientation_convention():
     # the face's left eye corner (3.7, +x) lands on the image right, the chin below the nose
     fps, _ = synthetic(["3.7", "3.12", "9.3", "2.1"], angle_deg=0.0)

@@ -220,3 +220,16 @@ def test_feature_points_copies_are_independent():
     assert "3.7" not in a and b.estimated == {"3.7"} and b.without(["3.7"]).estimated == set()
     with pytest.raises(ValueError):
         a["9.3"][0] = 5.0
+    # frozen arrays are shared, not copied; new ones are frozen copies; ids stay sorted
+    c = a.with_points({"2.10": np.array([7.0, 8.0]), "2.9": (1.0, 1.0)}, estimated=["2.9"])
+    assert c["9.3"] is a["9.3"] and c.landmarks is a.landmarks
+    assert c.ids() == ["2.9", "2.10", "9.3"] and c.marked_ids() == ["2.10", "9.3"]
+    assert a.ids() == ["9.3"]
+    with pytest.raises(ValueError):
+        c["2.10"][0] = 0.0
+    again = FeaturePoints(c.points)
+    assert again["2.10"] is c["2.10"]
+    live = np.array([3.0, 4.0])
+    d = FeaturePoints({"9.3": live})
+    live[0] = 99.0
+    assert d["9.3"][0] == 3.0  # a writeable input is copied
