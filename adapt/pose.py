@@ -105,17 +105,39 @@ def project_orthographic(
 
 
 def _nearest_rotation(rows: np.ndarray) -> tuple[np.ndarray, float]:
-    u, s, vt = np.linalg.svd(rows, full_matrices=False)
-    a = u @ vt  # (2, 3) orthonormal rows
-    cam = np.vstack([a, np.cross(a[0], a[1])])
-    return _R0 @ cam, float(s.mean())
+    """The head rotation whose camera rows are nearest the (2, 3) ``rows``, and their scale.
+
+    Polar decomposition ``rows = S^(1/2) A``, ``S = rows rows^T``: ``A`` (orthonormal rows) is
+    ``U V^T`` of the SVD and the mean singular value is ``sqrt(tr S + 2 sqrt(det S)) / 2``,
+    both in closed form for the 2 x 2 ``S`` (the SVD only when ``S`` is near singular).
+    """
+    g = rows @ rows.T
+    det = float(g[0, 0] * g[1, 1] - g[0, 1] * g[1, 0])
+    tr = float(g[0, 0] + g[1, 1])
+    if tr > 0 and det > 1e-12 * tr * tr:
+        rdet = math.sqrt(det)
+        t = math.sqrt(tr + 2.0 * rdet)
+        # S^(1/2) = (S + sqrt(det S) I) / t, whose inverse is (adj) / det(S^(1/2)) = ... / rdet
+        root = (g + rdet * np.eye(2)) / t
+        inv_root = np.array([[root[1, 1], -root[0, 1]], [-root[1, 0], root[0, 0]]]) / rdet
+        a = inv_root @ rows
+        scale = 0.5 * t
+    else:
+        u, sv, vt = np.linalg.svd(rows, full_matrices=False)
+        a = u @ vt
+        scale = float(sv.mean())
+    (a0, a1, a2), (b0, b1, b2) = a
+    cam = np.array([a[0], a[1], [a1 * b2 - a2 * b1, a2 * b0 - a0 * b2, a0 * b1 - a1 * b0]])
+    return _R0 @ cam, scale
 
 
 def _fit_affine(xyz: np.ndarray, uv: np.ndarray) -> tuple[np.ndarray, float, np.ndarray]:
-    h = np.hstack([xyz, np.ones((len(xyz), 1))])
-    m, *_ = np.linalg.lstsq(h, uv, rcond=None)  # (4, 2)
-    rot, scale = _nearest_rotation(m[:3].T)
-    t = (uv - scale * xyz @ (_R0 @ rot)[:2].T).mean(axis=0)
+    """Least-squares affine camera (normal equations on centred points), then its rotation."""
+    mx, mu = xyz.mean(axis=0), uv.mean(axis=0)
+    x, u = xyz - mx, uv - mu
+    m = np.linalg.solve(x.T @ x, x.T @ u)  # (3, 2): the linear part; centring fits the offset
+    rot, scale = _nearest_rotation(m.T)
+    t = mu - scale * mx @ (_R0 @ rot)[:2].T
     return rot, scale, t
 
 

@@ -295,16 +295,30 @@ def median_ms(fn, repeat: int) -> tuple[float, dict]:
     return statistics.median(times), med
 
 
+def _forget_plans(head: HeadModel) -> None:
+    """Drop the cached plans of ``head`` (keeps its largest distance, hull and tree)."""
+    adaptation_module._geometry_cache(head.vertices).pop("plans", None)
+
+
 def speed(head: HeadModel, item: dict, *, repeat: int) -> None:
     photo, pts = item["photo"], item["points"]
     big = subdivided_head(head)
     n_big = len(big.vertices)
+    n = len(head.vertices)
     rows = []
     geo, geo_st = median_ms(lambda: adapt_head(head, photo, pts, texture=False), repeat)
     full, full_st = median_ms(lambda: adapt_head(head, photo, pts), repeat)
-    rows.append([f"generic head ({len(head.vertices)} v), no texture", geo, 2.0, geo / 2.0])
-    rows.append([f"generic head ({len(head.vertices)} v), with texture", full, 2.0, full / 2.0])
+
+    def unprepared():
+        _forget_plans(head)
+        return adapt_head(head, photo, pts)
+
     few = max(5, repeat // 10)
+    cold_small, _ = median_ms(unprepared, few)
+    rows.append([f"generic head ({n} v), geometry only", geo, 2.0, geo / 2.0])
+    rows.append([f"generic head ({n} v), with texture", full, 2.0, full / 2.0])
+    rows.append([f"generic head ({n} v), with texture, plan rebuilt every call", cold_small, 2.0,
+                 cold_small / 2.0])
     adaptation_module._CACHE.clear()
     t = time.perf_counter()
     with warnings.catch_warnings():
@@ -312,20 +326,30 @@ def speed(head: HeadModel, item: dict, *, repeat: int) -> None:
         adapt_head(big, photo, pts, texture=False)
     cold = (time.perf_counter() - t) * 1000.0
     big_geo, big_st = median_ms(lambda: adapt_head(big, photo, pts, texture=False), few)
+    big_full, big_full_st = median_ms(lambda: adapt_head(big, photo, pts), few)
     limit = adaptation_module.TREE_MIN_VERTICES
-    adaptation_module.TREE_MIN_VERTICES = 10**9  # force the dense path
+    adaptation_module.TREE_MIN_VERTICES = 10**9  # the dense basis instead of the k-d tree
     try:
+        _forget_plans(big)
+        t = time.perf_counter()
+        with warnings.catch_warnings():
+            warnings.simplefilter("ignore")
+            adapt_head(big, photo, pts, texture=False)
+        cold_dense = (time.perf_counter() - t) * 1000.0
         big_dense, _ = median_ms(lambda: adapt_head(big, photo, pts, texture=False), few)
     finally:
         adaptation_module.TREE_MIN_VERTICES = limit
-    big_full, big_full_st = median_ms(lambda: adapt_head(big, photo, pts), few)
-    rows.append([f"{n_big} v, k-d tree, no texture", big_geo, 300.0, big_geo / 300.0])
-    rows.append([f"{n_big} v, dense, no texture", big_dense, 300.0, big_dense / 300.0])
-    rows.append([f"{n_big} v, k-d tree, with texture", big_full, 300.0, big_full / 300.0])
-    rows.append([f"{n_big} v, first call (hull + tree built)", cold, 300.0, cold / 300.0])
+        _forget_plans(big)
+    rows.append([f"{n_big} v, k-d tree basis, geometry only", big_geo, 300.0, big_geo / 300.0])
+    rows.append([f"{n_big} v, k-d tree basis, with texture", big_full, 300.0, big_full / 300.0])
+    rows.append([f"{n_big} v, first call (hull, tree and plan built)", cold, 300.0, cold / 300.0])
+    rows.append([f"{n_big} v, dense basis, geometry only", big_dense, 300.0, big_dense / 300.0])
+    rows.append([f"{n_big} v, dense basis, first call (plan built)", cold_dense, 300.0,
+                 cold_dense / 300.0])
     table(f"speed on {item['name']} (median of {repeat} / {few} runs, ms; no file IO)",
           ["case", "median ms", "target ms", "median / target"], rows)
-    print(f"\ntree / dense on {n_big} v: {big_geo / big_dense:.2f}")
+    print(f"\nwith texture, plan rebuilt every call / plan prepared: {cold_small / full:.2f}")
+    print(f"{n_big} v first call, k-d tree / dense: {cold / cold_dense:.2f}")
     stage_rows = [[k, geo_st.get(k, 0.0), full_st.get(k, 0.0), big_st.get(k, 0.0),
                    big_full_st.get(k, 0.0)] for k in full_st]
     table("stage medians (ms)", ["stage", "generic", "generic+texture", f"{n_big} v",

@@ -132,3 +132,22 @@ def test_against_aflw2000_ground_truth(shared_data):
     mae = np.mean(errors, axis=0)
     assert mae[0] < 2.5 and mae[1] < 8.0 and mae[2] < 3.0, mae
     assert np.max(np.array(errors)[:, 0]) < 10.0
+
+
+def test_closed_form_nearest_rotation_equals_the_svd():
+    from mpeg4face.adapt import pose as pose_module
+
+    rng = np.random.default_rng(11)
+    for _ in range(50):
+        rows = rng.normal(size=(2, 3)) * rng.uniform(0.1, 10.0)
+        rot, scale = pose_module._nearest_rotation(rows)
+        u, sv, vt = np.linalg.svd(rows, full_matrices=False)
+        a = u @ vt
+        expect = pose_module._R0 @ np.vstack([a, np.cross(a[0], a[1])])
+        np.testing.assert_allclose(rot, expect, atol=1e-9)
+        assert scale == pytest.approx(sv.mean(), rel=1e-12)
+        np.testing.assert_allclose(rot @ rot.T, np.eye(3), atol=1e-12)
+        assert np.linalg.det(rot) == pytest.approx(1.0)
+    # rank-deficient rows take the SVD path
+    rot, scale = pose_module._nearest_rotation(np.array([[1.0, 0.0, 0.0], [2.0, 0.0, 0.0]]))
+    assert np.isfinite(rot).all() and scale == pytest.approx(np.sqrt(5.0) / 2.0)
