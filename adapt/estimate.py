@@ -254,6 +254,9 @@ def fit_head_similarity(
     return sim, anchors
 
 
+_EAR_IDS = tuple(f"10.{i}" for i in range(1, 11))
+
+
 def _positions(table: Mapping[str, object]) -> Mapping[str, np.ndarray]:
     """``table`` with (3,) float64 array values (itself when they already are)."""
     if all(type(v) is np.ndarray and v.shape == (3,) and v.dtype == np.float64
@@ -293,18 +296,16 @@ def estimate_missing(
             path=points.source or None,
         )
     sim, _ = fit_head_similarity(points, head)
-    ear_root = min(
-        (abs(float(v[0])) for k, v in head.items() if k.startswith("10.")), default=None
-    )
-    new: dict[str, np.ndarray] = {}
-    for fp in missing:
-        hx, hy = head_xy_image_axes(head[fp])[0]
-        face = np.array([hx, hy])
+    ear_root = min((abs(float(head[k][0])) for k in _EAR_IDS if k in head), default=None)
+    face = np.array([head[fp] for fp in missing], dtype=np.float64).reshape(-1, 3)
+    face = np.stack([face[:, 0], -face[:, 1]], axis=1)  # head_xy_image_axes
+    for i, fp in enumerate(missing):
         sd = side(fp)
         contour = points.landmarks.get(f"ibug68.{IBUG68_EAR_LEVEL[sd]}") if sd else None
         if fp.startswith("10.") and contour is not None and ear_root is not None:
             cx = float(sim.inverse(contour[None, :])[0, 0])
-            outward = max(abs(hx) - ear_root, 0.0)
-            face[0] = cx + (outward if sd == "left" else -outward)
-        new[fp] = sim(face[None, :])[0]
+            outward = max(abs(face[i, 0]) - ear_root, 0.0)
+            face[i, 0] = cx + (outward if sd == "left" else -outward)
+    moved = sim(face)
+    new = {fp: moved[i] for i, fp in enumerate(missing)}
     return points.with_points(new, estimated=new)
