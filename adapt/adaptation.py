@@ -475,7 +475,11 @@ def _warp_head(
     disp = plan.basis.evaluate(warp)
     out = np.array(head.vertices, dtype=np.float64, copy=True)
     d = len(plan.deformable)
-    out[plan.deformable, :2] += disp[:d]
+    idx = plan.deformable
+    if d and idx[-1] - idx[0] == d - 1:  # one contiguous range (the skin comes first)
+        out[idx[0] : idx[-1] + 1, :2] += disp[:d]
+    else:
+        out[idx, :2] += disp[:d]
     for i, (start, stop) in enumerate(plan.rigid_parts):
         out[start:stop, :2] += disp[d + i]
     out.setflags(write=False)  # the adapted head takes it without a copy
