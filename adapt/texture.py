@@ -26,15 +26,22 @@ silhouette shows):
    height to the neck's bottom, the fill position moves outward from the ring into a band
    :data:`NECK_BAND` x the ring radius wide.
 3. **Fill colour.** The texture is the photo blended over the fill with the photo weight as
-   alpha: each camera-facing triangle is painted (in the photo's pixels) with the mean photo
-   weight of its vertices and the result smoothed over :data:`FEATHER_FRACTION` of the photo
-   region's radius (at least :data:`FEATHER_PX`), so the photo fades out exactly where the
-   mesh's UVs blend towards the fill. The fill is, on the ring, painted by row (hair colour
-   above the eye line, skin colour below the mouth line, a linear blend between) and, in the
-   outer band, skin. The skin colour is the median of the cheek and forehead patches of the
-   photo, the hair colour the median of a patch above the hairline (11.1), both sampled at the
-   adapted head's projected feature points. Hence the back of the head shows hair, the neck
-   (also at the back) skin, and the backs of the ears a hair-to-skin blend.
+   alpha: each camera-facing triangle is painted with the mean photo weight of its vertices (in
+   :data:`WEIGHT_LEVELS` levels, the largest where triangles overlap; a pixel takes a triangle
+   when its centre lies inside it) and the result smoothed by a Gaussian of sigma
+   :data:`FEATHER_FRACTION` of the photo region's radius (at least :data:`FEATHER_PX`), so the
+   photo fades out exactly where the mesh's UVs blend towards the fill. Because of that
+   smoothing the weight is painted and smoothed at 1/s of the photo's resolution, s = sigma /
+   :data:`PAINT_SIGMA_PX` (whole, at least 1), and interpolated back linearly (slits narrower
+   than one such pixel, like the lips' seam over the left-out mouth cavity, are closed first,
+   as painting at full scale covers them). The fill is, on the ring, painted by row (hair
+   colour above the eye line, skin colour below the mouth line, a linear blend between) and, in
+   the outer band, skin; it is computed on a grid of about :data:`FILL_STEP` pixels and
+   interpolated linearly (it is smooth), and every row below the mouth line is plain skin. The
+   skin colour is the median of the cheek and forehead patches of the photo, the hair colour
+   the median of a patch above the hairline (11.1), both sampled at the adapted head's
+   projected feature points. Hence the back of the head shows hair, the neck (also at the back)
+   skin, and the backs of the ears a hair-to-skin blend.
 4. Parts named ``teeth*`` map to an ivory block and ``mouth*``/``tongue*`` to a dark-red block
    in the texture's top-left corner (outside the ring, never sampled by anything else).
 """
@@ -69,6 +76,13 @@ FEATHER_FRACTION = 0.03
 SIDE_MULTIPLE = 4
 #: Smallest margin added around the photo, pixels.
 MIN_MARGIN_PX = 24
+#: Photo weights are painted in this many levels.
+WEIGHT_LEVELS = 8
+#: The photo weight is painted at 1/s scale with s = feather sigma / this (whole, at least 1),
+#: so the smoothing spans at least this many coarse pixels.
+PAINT_SIGMA_PX = 1.5
+#: Pitch of the grid (texture pixels, about) on which the fill is computed.
+FILL_STEP = 8
 
 TEETH_RGB = (232, 226, 210)
 CAVITY_RGB = (96, 34, 38)
@@ -108,17 +122,31 @@ class Texture:
 def vertex_normals(vertices: np.ndarray, faces: np.ndarray) -> np.ndarray:
     """(n, 3) unit area-weighted vertex normals (zero for vertices in no face)."""
     v = np.asarray(vertices, dtype=np.float64)
-    f = np.asarray(faces, dtype=np.intp)
-    a = v[f[:, 0]]
-    e1 = v[f[:, 1]] - a
-    e2 = v[f[:, 2]] - a
-    fn = np.cross(e1, e2)
-    n = _incidence(f, len(v)) @ fn
+    n = _normal_sums(v, *_face_data(faces, len(v)))
     length = np.sqrt(np.einsum("ij,ij->i", n, n))[:, None]
     return np.divide(n, length, out=np.zeros_like(n), where=length > 0)
 
 
-_INCIDENCE: dict[int, tuple] = {}
+def _normal_sums(v: np.ndarray, cols: np.ndarray, incidence: object) -> np.ndarray:
+    """(n, 3) sums of the (twice) area-weighted normals of the faces around each vertex, from
+    the faces' (3, m) vertex columns and (n, m) incidence (:func:`_face_data`)."""
+    vt = v.T.copy()  # (3, n): gathering rows is far faster than (n, 3) fancy indexing
+    a = vt.take(cols[0], axis=1)
+    b = vt.take(cols[1], axis=1)
+    c = vt.take(cols[2], axis=1)
+    b -= a  # in place: on a dense mesh every temporary is megabytes of fresh pages
+    c -= a
+    fn = np.empty((len(cols[0]), 3))
+    tmp = a[0]
+    for i, j, k in ((0, 1, 2), (1, 2, 0), (2, 0, 1)):
+        out = fn[:, i]
+        np.multiply(b[j], c[k], out=out)
+        np.multiply(b[k], c[j], out=tmp)
+        out -= tmp
+    return incidence @ fn
+
+
+_FACE_DATA: dict[int, tuple] = {}
 
 
 def _frozen(a: np.ndarray) -> bool:
@@ -132,67 +160,194 @@ def _frozen(a: np.ndarray) -> bool:
     return False
 
 
-def _incidence(f: np.ndarray, n: int):  # noqa: ANN202
-    """(n, m) sparse vertex-face incidence of the (m, 3) faces ``f``; cached for read-only
-    face arrays (a head's), by identity."""
+def _face_data(faces: np.ndarray, n: int) -> tuple[np.ndarray, object]:
+    """((3, m) intp vertex columns, (n, m) sparse vertex-face incidence) of the (m, 3) faces;
+    cached for read-only face arrays (a head's), by identity."""
     import weakref
 
     from scipy.sparse import csr_matrix
 
-    entry = _INCIDENCE.get(id(f))
-    if entry is not None and entry[0]() is f and entry[1] == n:
-        return entry[2]
-    rows = f.T.reshape(-1)
-    cols = np.tile(np.arange(len(f)), 3)
-    m = csr_matrix((np.ones(len(rows)), (rows, cols)), shape=(n, len(f)))
-    if _frozen(f):
-        key = id(f)
-        _INCIDENCE[key] = (weakref.ref(f), n, m)
-        weakref.finalize(f, _INCIDENCE.pop, key, None)
-    return m
+    entry = _FACE_DATA.get(id(faces))
+    if entry is not None and entry[0]() is faces and entry[1] == n:
+        return entry[2], entry[3]
+    f = np.asarray(faces, dtype=np.intp).reshape(-1, 3)
+    cols = f.T.copy()
+    m = len(f)
+    incidence = csr_matrix((np.ones(3 * m), (cols.reshape(-1), np.tile(np.arange(m), 3))),
+                           shape=(n, m))
+    if isinstance(faces, np.ndarray) and _frozen(faces):
+        key = id(faces)
+        _FACE_DATA[key] = (weakref.ref(faces), n, cols, incidence)
+        weakref.finalize(faces, _FACE_DATA.pop, key, None)
+    return cols, incidence
 
 
-#: Below this mean projected triangle area (px^2) the region mask splats vertices, not triangles.
-SPLAT_AREA_PX2 = 4.0
+def _rasterise_max(x: np.ndarray, y: np.ndarray, value: np.ndarray,
+                   shape: tuple[int, int]) -> np.ndarray:
+    """(h, w) uint8 image of triangles painted with ``value`` (the largest where they overlap).
 
-
-#: Photo weights are painted in this many levels.
-WEIGHT_LEVELS = 8
-
-
-def _region_weights(tri_px: np.ndarray, tri_w: np.ndarray, shape: tuple[int, int]) -> np.ndarray:
-    """(h, w) uint8 image of the (k, 3, 2) pixel triangles painted with their weights (k,)
-    in [0, 1] (x 255), in :data:`WEIGHT_LEVELS` levels, higher weights drawn last.
-
-    Triangles are rasterised with ``cv2.fillPoly``; for dense meshes whose triangles are smaller
-    than a few pixels that per-polygon cost dominates, so their corners and centroids are
-    splatted into the grid instead (the largest weight wins) and the gaps closed (3 x 3).
+    ``x``, ``y`` are (3, k) float64 corner coordinates in pixels ((0, 0) the centre of the
+    top-left pixel) and ``value`` (k,) uint8. A pixel takes a triangle when its centre lies
+    inside or on it, so a mesh without gaps leaves none however small its triangles are.
+    Vectorised by spans: each (triangle, pixel row) pair gives the interval between the
+    triangle's edges at the row's centre line, and the spans are scattered with a maximum.
     """
+    h, w = shape
+    out = np.zeros(h * w, np.uint8)
+    y0, y1, y2 = y
+    row_lo = np.maximum(np.ceil(np.minimum(np.minimum(y0, y1), y2)), 0.0)
+    rows = np.minimum(np.floor(np.maximum(np.maximum(y0, y1), y2)), h - 1.0) - row_lo
+    sel = np.flatnonzero(rows >= 0.0)  # triangles that cross a row of pixel centres
+    if not len(sel):
+        return out.reshape(h, w)
+    x0, x1, x2 = x.take(sel, axis=1)
+    y0, y1, y2 = y.take(sel, axis=1)
+    # sort the corners by y: top (xt, yt), middle (xm, ym), bottom (xb, yb)
+    swap = y1 < y0
+    xa, ya = np.where(swap, x1, x0), np.where(swap, y1, y0)
+    xm, ym = np.where(swap, x0, x1), np.where(swap, y0, y1)
+    swap = y2 < ym
+    xb, yb = np.where(swap, xm, x2), np.where(swap, ym, y2)
+    xm, ym = np.where(swap, x2, xm), np.where(swap, y2, ym)
+    swap = ym < ya
+    xt, yt = np.where(swap, xm, xa), np.where(swap, ym, ya)
+    xm, ym = np.where(swap, xa, xm), np.where(swap, ya, ym)
+    # the long edge (top to bottom) as x = p + q * row; both short edges pass through the
+    # middle corner, the upper one with slope q_up, the lower one with q_low. A flat edge gets
+    # slope 0: only its end points matter, and the other edges give those
+    q = np.stack([xb - xt, xm - xt, xb - xm])
+    dy = np.stack([yb - yt, ym - yt, yb - ym])
+    q = np.divide(q, dy, out=np.zeros_like(q), where=dy != 0.0)
+    p_long = xt - q[0] * yt
+    q_short = np.stack([q[2], q[1]], axis=1).reshape(-1)  # (lower, upper) per triangle
+    # one span per (triangle, row)
+    n_rows = rows.take(sel).astype(np.intp) + 1
+    tri = np.repeat(np.arange(len(sel)), n_rows)
+    first = np.cumsum(n_rows) - n_rows
+    yy = np.repeat(row_lo.take(sel) - first, n_rows) + np.arange(len(tri))
+    x_long = p_long.take(tri) + q[0].take(tri) * yy
+    dym = yy - ym.take(tri)
+    x_short = xm.take(tri) + dym * q_short.take(2 * tri + (dym < 0.0))
+    x_lo = np.maximum(np.ceil(np.minimum(x_long, x_short)), 0.0)
+    x_hi = np.minimum(np.floor(np.maximum(x_long, x_short)), w - 1.0)
+    length = x_hi - x_lo
+    span = np.flatnonzero(length >= 0.0)
+    if not len(span):
+        return out.reshape(h, w)
+    length = length.take(span).astype(np.intp) + 1
+    start = (yy.take(span) * w + x_lo.take(span)).astype(np.intp)
+    first = np.cumsum(length) - length
+    pixel = np.repeat(start - first, length) + np.arange(int(first[-1] + length[-1]))
+    level = np.asarray(value, np.uint8).take(sel).take(tri.take(span))
+    np.maximum.at(out, pixel, np.repeat(level, length))
+    return out.reshape(h, w)
+
+
+def _paint_scale(sigma: float) -> int:
+    """The scale divisor s at which a weight image smoothed with ``sigma`` px is painted."""
+    return max(int(sigma / PAINT_SIGMA_PX), 1)
+
+
+def _photo_alpha(tri_x: np.ndarray, tri_y: np.ndarray, tri_w: np.ndarray, *, margin: int,
+                 sigma: float, photo_size: tuple[int, int]) -> tuple[tuple[int, int], np.ndarray]:
+    """((x0, y0), (h, w) uint8 alpha) of the photo over the texture from texture pixel
+    (x0, y0) on: the (3, k) texture-pixel triangles ``tri_x``, ``tri_y`` painted with their
+    weights ``tri_w`` (k,) and smoothed with ``sigma`` px (module docstring, step 3), in a box
+    that holds them and their smoothing, within the photo (of ``photo_size`` (w, h), at
+    (margin, margin)); an empty alpha when none of it lies on the photo."""
     import cv2
 
-    h, w = shape
-    out = np.zeros((h, w), np.uint8)
+    pw, ph = photo_size
+    pad = int(np.ceil(3 * sigma)) + 2
+    x0 = int(max(np.floor(tri_x.min()) - pad, margin))
+    y0 = int(max(np.floor(tri_y.min()) - pad, margin))
+    x1 = int(min(np.ceil(tri_x.max()) + pad + 1, margin + pw))
+    y1 = int(min(np.ceil(tri_y.max()) + pad + 1, margin + ph))
+    if x1 <= x0 or y1 <= y0:
+        return (x0, y0), np.zeros((0, 0), np.uint8)
+    # painted and smoothed at 1/k scale (coarse pixel j's centre at (j + 0.5) k - 0.5 from the
+    # box's corner), then interpolated back
+    k = _paint_scale(sigma)
+    ch, cw = -(-(y1 - y0) // k), -(-(x1 - x0) // k)
     q = np.round(np.clip(tri_w, 0.0, 1.0) * WEIGHT_LEVELS).astype(np.intp)
     value = np.round(255.0 * np.arange(WEIGHT_LEVELS + 1) / WEIGHT_LEVELS).astype(np.uint8)
-    a, b, c = tri_px[:, 0], tri_px[:, 1], tri_px[:, 2]
-    area = 0.5 * np.abs((b[:, 0] - a[:, 0]) * (c[:, 1] - a[:, 1])
-                        - (b[:, 1] - a[:, 1]) * (c[:, 0] - a[:, 0]))
-    if len(tri_px) > 2000 and float(area.mean()) < SPLAT_AREA_PX2:
-        pts = np.concatenate([tri_px.reshape(-1, 2), tri_px.mean(axis=1)])
-        val = np.concatenate([np.repeat(value[q], 3), value[q]])
-        ij = np.round(pts).astype(np.intp)
-        ok = (ij[:, 0] >= 0) & (ij[:, 0] < w) & (ij[:, 1] >= 0) & (ij[:, 1] < h)
-        np.maximum.at(out, (ij[ok, 1], ij[ok, 0]), val[ok])
-        kernel = np.ones((3, 3), np.uint8)
-        return cv2.erode(cv2.dilate(out, kernel), kernel)
-    shift = 2
-    pts = np.round(tri_px * (1 << shift)).astype(np.int32)
-    for level in range(1, WEIGHT_LEVELS + 1):
-        sel = q == level
-        if sel.any():
-            cv2.fillPoly(out, pts[sel].reshape(-1, 3, 2), int(value[level]),
-                         lineType=cv2.LINE_8, shift=shift)
-    return out
+    levels = _rasterise_max((tri_x - (x0 - 0.5)) / k - 0.5, (tri_y - (y0 - 0.5)) / k - 0.5,
+                            value.take(q), (ch, cw))
+    # slits narrower than a coarse pixel (the lips' seam over the left-out mouth cavity) are
+    # closed, as painting at full scale covers them; outputs go to arrays made here (cv2's
+    # own output arrays cost fresh memory pages on every call)
+    kernel = np.ones((3, 3), np.uint8)
+    closed = cv2.dilate(levels, kernel, dst=np.empty_like(levels))
+    levels = cv2.erode(closed, kernel, dst=levels)
+    # a kernel of +-3 sigma (the 0.3 % of the weight beyond is below a grey level)
+    sc = sigma / k
+    ksize = 2 * int(np.ceil(3.0 * sc)) + 1
+    soft = cv2.GaussianBlur(levels.astype(np.float32), (ksize, ksize), sc)  # (u8 is slower)
+    soft = cv2.convertScaleAbs(soft, dst=closed)  # rounded to uint8
+    alpha = cv2.resize(soft, (cw * k, ch * k), dst=np.empty((ch * k, cw * k), np.uint8),
+                       interpolation=cv2.INTER_LINEAR)
+    return (x0, y0), alpha[: y1 - y0, : x1 - x0]
+
+
+def _blend(photo: np.ndarray, fill: np.ndarray, alpha: np.ndarray) -> None:
+    """``photo`` over ``fill`` (both (h, w, 3) uint8), written into ``fill``, with ``alpha``
+    (h, w) uint8 (255 = photo), rounded: within one level of the exact blend, exact where
+    alpha is 0 or 255."""
+    import cv2
+
+    # outputs go to arrays made here: cv2's own output arrays cost fresh pages on every call
+    h, w = alpha.shape
+    a3 = cv2.cvtColor(alpha, cv2.COLOR_GRAY2RGB, dst=np.empty((h, w, 3), np.uint8))
+    over = cv2.multiply(photo, a3, dst=np.empty((h, w, 3), np.uint8), scale=1.0 / 255.0)
+    cv2.bitwise_not(a3, dst=a3)
+    cv2.multiply(fill, a3, dst=a3, scale=1.0 / 255.0)
+    cv2.add(over, a3, dst=fill)
+
+
+def _fill_image(image: np.ndarray, margin: int, *, centre: np.ndarray, ring: float,
+                band: float, y_eye: float, y_mouth: float, skin: tuple[int, int, int],
+                hair: tuple[int, int, int]) -> np.ndarray:
+    """``image`` ((H, W, 3) uint8, C-contiguous) filled with the fill (step 3 of the module
+    docstring), photo pixel (0, 0) at (margin, margin): computed at grid points (columns
+    W / ceil(W / FILL_STEP) apart, rows FILL_STEP apart) and interpolated linearly; the rows
+    below the mouth line are plain skin."""
+    import cv2
+
+    big_h, big_w = image.shape[:2]
+    step = FILL_STEP
+    span = max(y_mouth - y_eye, 1.0)
+    nc = -(-big_w // step)
+    # cv2.resize to W columns and exactly step x the rows puts source column j at texture
+    # x = (j + 0.5) W / nc - 0.5 and row i at y = step i + (step - 1) / 2; the field is
+    # evaluated there (in photo pixels)
+    off = float(margin)
+    gx = (np.arange(nc) + 0.5) * (big_w / nc) - 0.5 - off
+    row0 = (step - 1) / 2.0 - off
+    # rows from the first one at or below the end of the hair-to-skin blend are all skin
+    skin_row = int(np.ceil((y_eye + span - row0) / step))
+    nr = min(max(skin_row + 1, 1), -(-big_h // step))
+    gy = np.arange(nr) * float(step) + row0
+    rho = np.sqrt(((gy - centre[1]) ** 2)[:, None] + ((gx - centre[0]) ** 2)[None, :])
+    outer = _smoothstep(rho, ring + 0.3 * band, ring + 0.7 * band)
+    t = np.clip((gy - y_eye) / span, 0.0, 1.0)[:, None]
+    g = t + outer * (1.0 - t)  # 0 = hair, 1 = skin
+    coarse = np.empty((nr, nc, 3), np.uint8)
+    for c in range(3):  # channel by channel: a (3,) colour broadcasts slowly
+        coarse[..., c] = np.rint(hair[c] + (skin[c] - hair[c]) * g)
+    # rows above the ring's outer band are all skin too: leave them out of the resize (the
+    # first row interpolated is an all-skin one, so the rows above it copy skin exactly)
+    i0 = int(np.clip(np.floor((centre[1] - ring - 0.7 * band - row0) / step), 0, nr - 1))
+    rows = image.reshape(big_h, -1)
+    skin_line = np.tile(np.array(skin, np.uint8), big_w)  # one row broadcast down: fast
+    top = nr * step
+    if top <= big_h:
+        cv2.resize(coarse[i0:], (big_w, top - i0 * step), dst=image[i0 * step : top],
+                   interpolation=cv2.INTER_LINEAR)
+        rows[: i0 * step] = skin_line
+        rows[top:] = skin_line
+    else:
+        image[:] = cv2.resize(coarse, (big_w, top), interpolation=cv2.INTER_LINEAR)[:big_h]
+    return image
 
 
 def _smoothstep(x: np.ndarray, lo: float, hi: float) -> np.ndarray:
@@ -212,7 +367,16 @@ def _median_patch(photo: np.ndarray, centres: np.ndarray, radius: float) -> np.n
             samples.append(photo[y0:y1, x0:x1].reshape(-1, 3))
     if not samples:
         return None
-    return np.median(np.concatenate(samples), axis=0)
+    # the median per channel (np.median's: the mean of the two middle values when even), on
+    # contiguous channel rows: np.median over axis 0 of (n, 3) walks the array far slower
+    rows = np.concatenate(samples).T.copy()
+    n = rows.shape[1]
+    mid = np.partition(rows, [(n - 1) // 2, n // 2], axis=1)
+    return 0.5 * (mid[:, (n - 1) // 2].astype(np.float64) + mid[:, n // 2])
+
+
+#: The feature points the fill colours are sampled at.
+_COLOUR_POINTS = ("3.7", "3.12", "5.1", "5.2", "8.3", "8.4", "11.1", "11.4", "4.1", "4.2")
 
 
 def sample_fill_colours(
@@ -225,7 +389,7 @@ def sample_fill_colours(
     Hair: median of a patch above the hairline 11.1, a third of the way to the top of the head
     (11.4). Patch radius: 8 % of the outer eye corner distance.
     """
-    p = {k: np.asarray(v, dtype=np.float64) for k, v in fp_px.items()}
+    p = {k: np.asarray(fp_px[k], dtype=np.float64) for k in _COLOUR_POINTS if k in fp_px}
     eye = np.linalg.norm(p["3.7"] - p["3.12"]) if "3.7" in p and "3.12" in p else 60.0
     rad = 0.08 * eye
     skin_centres = []
@@ -276,38 +440,43 @@ def build_texture(
     axis_points : (front, neck) model points of the fill axis; default the nose tip (the most
         forward vertex) and the centre of the lowest 5 % of the vertices.
     """
-    import cv2
-
     v = np.asarray(vertices, dtype=np.float64)
-    f = np.asarray(faces, dtype=np.intp)
     n = len(v)
     photo = np.ascontiguousarray(photo[..., :3], dtype=np.uint8)
     h, w = photo.shape[:2]
     teeth = np.zeros(n, bool) if teeth_vertices is None else np.asarray(teeth_vertices, bool)
     cavity = np.zeros(n, bool) if cavity_vertices is None else np.asarray(cavity_vertices, bool)
     blocked = teeth | cavity
+    cols, incidence = _face_data(faces, n)  # (3, m) vertex columns of the faces
 
     proj = camera.project(v)
-    normals = vertex_normals(v, f)
+    px, py = proj.T.copy()  # per-coordinate rows: 1-D work is far cheaper than (n, 2) work
+    normals = _normal_sums(v, cols, incidence)
+    length = np.sqrt(np.einsum("ij,ij->i", normals, normals))
     facing = np.einsum("ij,ij->i", normals, camera.view_directions(v))
+    facing = np.divide(facing, length, out=np.zeros(n), where=length > 0)
     weight = _smoothstep(facing, FACING_FILL, FACING_PHOTO)
     weight[blocked] = 0.0
 
     open_v = ~blocked
     photo_v = (weight >= 1.0) & open_v
-    centre = proj[photo_v].mean(axis=0) if photo_v.any() else proj[open_v].mean(axis=0)
-    radius = float(np.linalg.norm(proj[photo_v] - centre, axis=1).max()) if photo_v.any() else (
-        0.5 * min(w, h)
-    )
+    if photo_v.any():
+        ppx, ppy = px.compress(photo_v), py.compress(photo_v)
+        cx, cy = float(ppx.mean()), float(ppy.mean())
+        radius = float(np.sqrt(((ppx - cx) ** 2 + (ppy - cy) ** 2).max()))
+    else:
+        cx, cy = float(px.compress(open_v).mean()), float(py.compress(open_v).mean())
+        radius = 0.5 * min(w, h)
+    centre = np.array([cx, cy])
     ring = RING_FACTOR * radius + 2.0
 
     # ring direction: image direction near the silhouette, axis angle deeper behind
-    d_img = proj - centre
-    d_img /= np.maximum(np.linalg.norm(d_img, axis=1, keepdims=True), 1e-9)
+    dx, dy = px - cx, py - cy
+    dn = np.maximum(np.sqrt(dx * dx + dy * dy), 1e-9)
     if axis_points is None:
-        front = v[open_v][np.argmax(v[open_v, 2])]
-        low = v[open_v][v[open_v, 1] <= np.quantile(v[open_v, 1], 0.05)]
-        neck = low.mean(axis=0)
+        vo = v[open_v]
+        front = vo[np.argmax(vo[:, 2])]
+        neck = vo[vo[:, 1] <= np.quantile(vo[:, 1], 0.05)].mean(axis=0)
     else:
         front, neck = (np.asarray(p, dtype=np.float64).reshape(3) for p in axis_points)
     a = neck - front
@@ -315,88 +484,78 @@ def build_texture(
     e1 = np.array([1.0, 0.0, 0.0])
     e1 = e1 - a * (a @ e1)
     e1 /= np.linalg.norm(e1)
-    e2 = np.cross(e1, a)
+    e2 = np.array([e1[1] * a[2] - e1[2] * a[1], e1[2] * a[0] - e1[0] * a[2],
+                   e1[0] * a[1] - e1[1] * a[0]])  # e1 x a
     if e2[1] < 0:  # image up (model +y) must be +e2
         e2 = -e2
-    rel = v - front
-    d_axis = np.column_stack([rel @ e1, -(rel @ e2)])  # image axes: y down
-    d_axis /= np.maximum(np.linalg.norm(d_axis, axis=1, keepdims=True), 1e-9)
-    beta = _smoothstep(facing, FACING_AXIS, FACING_FILL)[:, None]
-    d = beta * d_img + (1.0 - beta) * d_axis
-    d /= np.maximum(np.linalg.norm(d, axis=1, keepdims=True), 1e-9)
+    # (v - front) projected on e1 and -e2 (image axes: y down)
+    ax_x = v @ e1 - front @ e1
+    ax_y = front @ e2 - v @ e2
+    an = np.maximum(np.sqrt(ax_x * ax_x + ax_y * ax_y), 1e-9)
+    beta = _smoothstep(facing, FACING_AXIS, FACING_FILL)
+    ib, ia = beta / dn, (1.0 - beta) / an
+    ddx, ddy = ib * dx + ia * ax_x, ib * dy + ia * ax_y
+    ddn = np.maximum(np.sqrt(ddx * ddx + ddy * ddy), 1e-9)
     # the neck goes to an outer band of the ring (painted skin), the rest of the back stays on
     # the ring (painted by row: hair above the eyes): s = 0 at the nose tip's height, 1 at the neck
     s = np.clip((front[1] - v[:, 1]) / max(front[1] - neck[1], 1e-9), 0.0, 1.0)
     band = NECK_BAND * ring
-    fill_px = centre + (ring + band * _smoothstep(s, *NECK_S))[:, None] * d
-
-    uv_px = weight[:, None] * proj + (1.0 - weight[:, None]) * fill_px
+    rad = (ring + band * _smoothstep(s, *NECK_S)) / ddn
+    wf = 1.0 - weight
+    ux = weight * px + wf * (cx + rad * ddx)
+    uy = weight * py + wf * (cy + rad * ddy)
 
     # texture size: the photo plus a margin that holds the ring
-    lo = np.minimum(uv_px.min(axis=0), centre - ring - band) - 4.0
-    hi = np.maximum(uv_px.max(axis=0), centre + ring + band) + 4.0
-    need = max(-lo[0], -lo[1], hi[0] - (w - 1), hi[1] - (h - 1), 0.0)
+    lo_x = min(float(ux.min()), cx - ring - band) - 4.0
+    lo_y = min(float(uy.min()), cy - ring - band) - 4.0
+    hi_x = max(float(ux.max()), cx + ring + band) + 4.0
+    hi_y = max(float(uy.max()), cy + ring + band) + 4.0
+    need = max(-lo_x, -lo_y, hi_x - (w - 1), hi_y - (h - 1), 0.0)
     margin = int(np.ceil(max(need, MIN_MARGIN_PX)))
     big_h = -(-(h + 2 * margin) // SIDE_MULTIPLE) * SIDE_MULTIPLE
     big_w = -(-(w + 2 * margin) // SIDE_MULTIPLE) * SIDE_MULTIPLE
 
+    # the texture's memory before this call's temporaries: allocated after them it mostly
+    # lands on freshly mapped pages (measured), and faulting those in costs more than filling
+    image = np.empty((big_h, big_w, 3), np.uint8)
+
     # colour blocks in the top-left corner (outside the ring by construction of the margin)
-    teeth_px = np.array([_BLOCK / 2 - margin, _BLOCK / 2 - margin]) - 0.5
-    cavity_px = teeth_px + np.array([_BLOCK, 0.0])
-    uv_px[teeth] = teeth_px
-    uv_px[cavity] = cavity_px
+    block = _BLOCK / 2 - margin - 0.5
+    ux[teeth] = block
+    uy[teeth] = block
+    ux[cavity] = block + _BLOCK
+    uy[cavity] = block
 
     # fill colours and the texture image
     skin, hair = sample_fill_colours(photo, fp_px)
     y_eye = _mean_y(fp_px, ("3.7", "3.12"), default=0.4 * h)
     y_mouth = _mean_y(fp_px, ("8.3", "8.4"), default=0.7 * h)
-    # outer band -> skin; computed on a coarse grid (the field is smooth) and scaled up
-    step = 8
-    gy = np.arange(0, big_h + step, step, dtype=np.float64) - margin
-    gx = np.arange(0, big_w + step, step, dtype=np.float64) - margin
-    rho = np.hypot(gx[None, :] - centre[0], gy[:, None] - centre[1])
-    outer = _smoothstep(rho, ring + 0.3 * band, ring + 0.7 * band)[..., None]
-    t_g = np.clip((gy - y_eye) / max(y_mouth - y_eye, 1.0), 0.0, 1.0)[:, None, None]
-    row_rgb = (1.0 - t_g) * np.array(hair, float) + t_g * np.array(skin, float)
-    coarse = (1.0 - outer) * row_rgb + outer * np.array(skin, float)
-    coarse = np.clip(np.round(coarse), 0, 255).astype(np.uint8)
-    image = cv2.resize(coarse, (len(gx) * step, len(gy) * step),
-                       interpolation=cv2.INTER_LINEAR)[:big_h, :big_w].copy()
+    _fill_image(image, margin, centre=centre, ring=ring, band=band, y_eye=y_eye,
+                y_mouth=y_mouth, skin=skin, hair=hair)
 
     if filled_faces is None:
-        filled_faces = ~blocked[f].any(axis=1)
-    w_face = weight[f]
-    keep = np.asarray(filled_faces, bool) & (w_face.max(axis=1) > 0.0)
-    tri, tri_w = f[keep], w_face[keep].mean(axis=1)
-    if len(tri):
+        filled_faces = ~blocked.take(cols).any(axis=0)
+    lit = (weight > 0.0).take(cols)
+    keep = np.flatnonzero(np.asarray(filled_faces, bool) & (lit[0] | lit[1] | lit[2]))
+    if len(keep):
         # the photo's weight over the image: each triangle painted with its mean vertex weight,
         # then smoothed, so the photo fades out where the mesh's photo weight does
-        tri_px = proj[tri] + margin
-        sigma = max(float(FEATHER_PX), FEATHER_FRACTION * radius)
-        pad = int(np.ceil(3 * sigma)) + 2
-        x0 = int(max(np.floor(tri_px[..., 0].min()) - pad, margin))
-        y0 = int(max(np.floor(tri_px[..., 1].min()) - pad, margin))
-        x1 = int(min(np.ceil(tri_px[..., 0].max()) + pad + 1, margin + w))
-        y1 = int(min(np.ceil(tri_px[..., 1].max()) + pad + 1, margin + h))
-        if x1 > x0 and y1 > y0:
-            levels = _region_weights(tri_px - [x0, y0], tri_w, (y1 - y0, x1 - x0))
-            # a kernel of +-3 sigma (the 0.3 % of the weight beyond is below a grey level)
-            ksize = 2 * int(np.ceil(3.0 * sigma)) + 1
-            alpha = cv2.GaussianBlur(levels.astype(np.float32) * np.float32(1.0 / 255.0),
-                                     (ksize, ksize), sigma)
-            crop = photo[y0 - margin : y1 - margin, x0 - margin : x1 - margin]
-            fill = image[y0:y1, x0:x1]
-            image[y0:y1, x0:x1] = cv2.blendLinear(
-                np.ascontiguousarray(crop), np.ascontiguousarray(fill), alpha,
-                np.float32(1.0) - alpha,
-            )
+        tri = cols.take(keep, axis=1)
+        (x0, y0), alpha = _photo_alpha(
+            px.take(tri) + margin, py.take(tri) + margin, weight.take(tri).sum(axis=0) / 3.0,
+            margin=margin, sigma=max(float(FEATHER_PX), FEATHER_FRACTION * radius),
+            photo_size=(w, h))
+        ah, aw = alpha.shape
+        if ah and aw:
+            crop = photo[y0 - margin : y0 - margin + ah, x0 - margin : x0 - margin + aw]
+            _blend(crop, image[y0 : y0 + ah, x0 : x0 + aw], alpha)
     image[:_BLOCK, :_BLOCK] = TEETH_RGB
     image[:_BLOCK, _BLOCK : 2 * _BLOCK] = CAVITY_RGB
 
-    uv = np.column_stack(
-        [(uv_px[:, 0] + margin + 0.5) / big_w, 1.0 - (uv_px[:, 1] + margin + 0.5) / big_h]
-    )
-    uv = np.clip(uv, 0.0, 1.0)
+    uv = np.empty((n, 2))
+    uv[:, 0] = (ux + (margin + 0.5)) / big_w
+    uv[:, 1] = 1.0 - (uy + (margin + 0.5)) / big_h
+    uv = np.clip(uv, 0.0, 1.0, out=uv)
     uv.setflags(write=False)
     image.setflags(write=False)
     weight.setflags(write=False)
@@ -404,5 +563,5 @@ def build_texture(
 
 
 def _mean_y(fp_px: Mapping[str, np.ndarray], ids: tuple[str, ...], *, default: float) -> float:
-    ys = [float(np.asarray(fp_px[i])[1]) for i in ids if i in fp_px]
-    return float(np.mean(ys)) if ys else float(default)
+    ys = [float(fp_px[i][1]) for i in ids if i in fp_px]
+    return sum(ys) / len(ys) if ys else float(default)
