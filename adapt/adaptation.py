@@ -20,6 +20,13 @@ exactly. All pivots (``7.1``, ``eye_l``, ``eye_r``, ``jaw_l``, ``jaw_r`` ...) ar
 vertices (x, y from the RBF, z unchanged), so the animation table rotates about the adapted
 pivots.
 
+Work that depends on the head and the options but not on the photo (the RBF system of the
+control vertices, inverted once, and the radial basis at every vertex that moves) is an
+:class:`AdaptationPlan`, built by :func:`prepare_adaptation` and cached with the head's vertex
+array; per photo the adaptation solves the system for the marks and evaluates the basis with
+one product. A 100k-vertex head gets a sparse basis from a k-d tree (pairs within the support
+only).
+
 The support radius is a fraction of the largest distance between two vertices of the head
 (paper §5: 0.1 to 0.25). That distance is computed from the convex hull once per vertex array
 and cached. ``bench/bench_adapt.py`` measures the held-out NME of every function and radius on
@@ -79,7 +86,7 @@ _CACHE: dict[int, dict] = {}
 
 
 def _geometry_cache(vertices: np.ndarray) -> dict:
-    """Per vertex array: its largest vertex distance and (for big meshes) a k-d tree."""
+    """Per vertex array: its largest vertex distance, prepared plans and texture masks."""
     key = id(vertices)
     entry = _CACHE.get(key)
     if entry is None or entry["ref"]() is not vertices:

@@ -19,6 +19,7 @@ Skips cleanly (exit 0) when the data folder or the generic head is missing.
 from __future__ import annotations
 
 import argparse
+import gc
 import json
 import statistics
 import sys
@@ -119,6 +120,8 @@ def table(title: str, header: list[str], rows: list[list]) -> None:
 
 
 def _fmt(x) -> str:  # noqa: ANN001
+    if x is None:
+        return "-"
     if isinstance(x, float):
         return f"{x:.2f}"
     return str(x)
@@ -281,18 +284,43 @@ def subdivided_head(head: HeadModel, target: int = 100_000) -> HeadModel:
                      calibration_ear_points=head.calibration_ear_points, name="subdivided")
 
 
-def median_ms(fn, repeat: int) -> tuple[float, dict]:
-    times, stages = [], []
+def interleaved_ms(fns: dict, repeat: int) -> dict[str, tuple[float, float, dict]]:
+    """name -> (median ms, 10th percentile ms, stage medians) of each ``fns[name]()``.
+
+    The cases run round-robin, so that all of them see the same machine (this VM's speed drifts
+    by 2x over minutes), with the garbage collector off while timing (as ``timeit`` does: a
+    collection's cost depends on what else the process holds, here the accuracy sweep's data).
+    """
+    times = {k: [] for k in fns}
+    stages = {k: [] for k in fns}
     with warnings.catch_warnings():
         warnings.simplefilter("ignore")
-        fn()
-        for _ in range(repeat):
-            t = time.perf_counter()
-            a = fn()
-            times.append((time.perf_counter() - t) * 1000.0)
-            stages.append(a.timings_ms)
-    med = {k: statistics.median(s[k] for s in stages) for k in stages[0]}
-    return statistics.median(times), med
+        for fn in fns.values():
+            fn()
+        gc.collect()
+        was_enabled = gc.isenabled()
+        gc.disable()
+        try:
+            for _ in range(repeat):
+                for name, fn in fns.items():
+                    t = time.perf_counter()
+                    a = fn()
+                    times[name].append((time.perf_counter() - t) * 1000.0)
+                    stages[name].append(a.timings_ms)
+        finally:
+            if was_enabled:
+                gc.enable()
+    out = {}
+    for name in fns:
+        st = stages[name]
+        med = {k: statistics.median(s[k] for s in st) for k in st[0]}
+        out[name] = (statistics.median(times[name]), float(np.percentile(times[name], 10)), med)
+    return out
+
+
+def median_ms(fn, repeat: int) -> tuple[float, dict]:
+    med, _, stages = interleaved_ms({"case": fn}, repeat)["case"]
+    return med, stages
 
 
 def _forget_plans(head: HeadModel) -> None:
@@ -306,19 +334,26 @@ def speed(head: HeadModel, item: dict, *, repeat: int) -> None:
     n_big = len(big.vertices)
     n = len(head.vertices)
     rows = []
-    geo, geo_st = median_ms(lambda: adapt_head(head, photo, pts, texture=False), repeat)
-    full, full_st = median_ms(lambda: adapt_head(head, photo, pts), repeat)
 
     def unprepared():
         _forget_plans(head)
         return adapt_head(head, photo, pts)
 
+    small = interleaved_ms({
+        "geometry": lambda: adapt_head(head, photo, pts, texture=False),
+        "full": lambda: adapt_head(head, photo, pts),
+        "unprepared": unprepared,
+    }, repeat)
+    geo, geo_p10, geo_st = small["geometry"]
+    full, full_p10, full_st = small["full"]
+    cold_small, cold_small_p10, _ = small["unprepared"]
     few = max(5, repeat // 10)
-    cold_small, _ = median_ms(unprepared, few)
-    rows.append([f"generic head ({n} v), geometry only", geo, 2.0, geo / 2.0])
-    rows.append([f"generic head ({n} v), with texture", full, 2.0, full / 2.0])
-    rows.append([f"generic head ({n} v), with texture, plan rebuilt every call", cold_small, 2.0,
-                 cold_small / 2.0])
+    rows.append([f"generic head ({n} v): calibration, RBF, warp, UV projection", geo, geo_p10,
+                 2.0, geo / 2.0])
+    rows.append([f"generic head ({n} v): the same plus the fill-texture image", full, full_p10,
+                 2.0, full / 2.0])
+    rows.append([f"generic head ({n} v): with texture, plan rebuilt every call", cold_small,
+                 cold_small_p10, 2.0, cold_small / 2.0])
     adaptation_module._CACHE.clear()
     t = time.perf_counter()
     with warnings.catch_warnings():
@@ -340,14 +375,14 @@ def speed(head: HeadModel, item: dict, *, repeat: int) -> None:
     finally:
         adaptation_module.TREE_MIN_VERTICES = limit
         _forget_plans(big)
-    rows.append([f"{n_big} v, k-d tree basis, geometry only", big_geo, 300.0, big_geo / 300.0])
-    rows.append([f"{n_big} v, k-d tree basis, with texture", big_full, 300.0, big_full / 300.0])
-    rows.append([f"{n_big} v, first call (hull, tree and plan built)", cold, 300.0, cold / 300.0])
-    rows.append([f"{n_big} v, dense basis, geometry only", big_dense, 300.0, big_dense / 300.0])
-    rows.append([f"{n_big} v, dense basis, first call (plan built)", cold_dense, 300.0,
-                 cold_dense / 300.0])
+    for label, ms in ((f"{n_big} v, k-d tree basis, geometry only", big_geo),
+                      (f"{n_big} v, k-d tree basis, with texture", big_full),
+                      (f"{n_big} v, first call (hull, tree and plan built)", cold),
+                      (f"{n_big} v, dense basis, geometry only", big_dense),
+                      (f"{n_big} v, dense basis, first call (plan built)", cold_dense)):
+        rows.append([label, ms, None, 300.0, ms / 300.0])
     table(f"speed on {item['name']} (median of {repeat} / {few} runs, ms; no file IO)",
-          ["case", "median ms", "target ms", "median / target"], rows)
+          ["case", "median ms", "p10 ms", "target ms", "median / target"], rows)
     print(f"\nwith texture, plan rebuilt every call / plan prepared: {cold_small / full:.2f}")
     print(f"{n_big} v first call, k-d tree / dense: {cold / cold_dense:.2f}")
     stage_rows = [[k, geo_st.get(k, 0.0), full_st.get(k, 0.0), big_st.get(k, 0.0),
@@ -363,6 +398,7 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--repeat", type=int, default=200, help="runs per speed median")
     parser.add_argument("--quick", action="store_true", help="default function only, 30 runs")
     parser.add_argument("--skip-speed", action="store_true")
+    parser.add_argument("--speed-only", action="store_true", help="skip the accuracy tables")
     parser.add_argument("--json", metavar="FILE", help="also write the accuracy numbers here")
     parser.add_argument("--head", metavar="OBJ", help="a head OBJ (default: the generic head)")
     args = parser.parse_args(argv)
@@ -380,8 +416,10 @@ def main(argv: list[str] | None = None) -> int:
     photos = load_photos(data)
     print(f"# bench_adapt: {len(head.vertices)} vertices, {len(photos)} photos "
           f"({sum(p['group'] == 'frontal' for p in photos)} frontal)")
-    results = accuracy(head, photos, quick=args.quick)
-    eos_protocol(head, photos)
+    results = {}
+    if not args.speed_only:
+        results = accuracy(head, photos, quick=args.quick)
+        eos_protocol(head, photos)
     if not args.skip_speed:
         speed(head, photos[0], repeat=30 if args.quick else args.repeat)
     if args.json:
