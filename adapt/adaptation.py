@@ -47,7 +47,6 @@ from collections.abc import Iterable, Sequence
 from dataclasses import dataclass, field
 
 import numpy as np
-from scipy.spatial import cKDTree
 
 from mpeg4face.assets.head import HeadModel
 from mpeg4face.fap.errors import InputError
@@ -196,13 +195,8 @@ def _build_plan(
         extra = [_anchor(head, p) for p in rigid] + [head.pivots[k] for k in pivot_names]
         if extra:
             pts = np.concatenate([pts, np.array(extra, dtype=np.float64).reshape(-1, 3)])
-        if len(verts) >= TREE_MIN_VERTICES:
-            tree = cKDTree(pts)
-            basis = rbf_basis(pts, system.centres, function=rbf, radius=radius_mm,
-                              method="tree", tree=tree)
-        else:
-            basis = rbf_basis(pts, system.centres, function=rbf, radius=radius_mm,
-                              method="dense")
+        method = "tree" if len(verts) >= TREE_MIN_VERTICES else "dense"
+        basis = rbf_basis(pts, system.centres, function=rbf, radius=radius_mm, method=method)
     fp_ids = tuple(fpi)
     return AdaptationPlan(
         controls=ctrl,
