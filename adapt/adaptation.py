@@ -109,7 +109,7 @@ class AdaptationPlan:
     """What adapting one head costs once, not per photo (built by :func:`prepare_adaptation`).
 
     Everything here depends on the generic head, the control points, the function and the
-    radius, never on a photo: the factorised RBF system of the control vertices, the radial
+    radius, never on a photo: the inverted RBF system of the control vertices, the radial
     basis at every vertex that moves (deformable vertices, rigid-part anchors and pivots) and
     the index tables. Each adaptation then solves the system for the photo's displacements and
     evaluates the basis with one product.
@@ -121,7 +121,7 @@ class AdaptationPlan:
     control_inverse : (len(controls),) int64 index into ``control_vertices`` of each control.
     control_counts : (k,) float64 controls per unique vertex (2.2 and 2.3 share one with closed
         lips; their marks are averaged).
-    system : the factorised interpolation system (None for calibration only).
+    system : the prepared (inverted) interpolation system (None for calibration only).
     basis : the basis at the stacked points ``[deformable vertices; rigid anchors; pivots]``.
     deformable : (d,) int64 indices of the vertices the RBF warps.
     rigid_parts : (start, stop) vertex ranges of the rigid parts, in the basis's anchor order.
@@ -161,8 +161,7 @@ def prepare_adaptation(
     key = (
         "plan", ctrl, name, float(radius),
         tuple((p.name, p.rigid, p.vertex_start, p.vertex_stop) for p in head.parts),
-        tuple((k, v.tobytes()) for k, v in head.pivots.items()),
-        tuple(head.feature_points.items()),
+        _annotation_key(head),
     )
     plans = entry.setdefault("plans", {})
     plan = plans.get(key)
@@ -493,11 +492,17 @@ def _warp_head(
     return out, pivots
 
 
+def _annotation_key(head: HeadModel) -> tuple:
+    """A hashable key of the head's pivots and feature point indices (cache keys: two heads may
+    share a vertex array but not these)."""
+    return (tuple((k, v.tobytes()) for k, v in head.pivots.items()),
+            tuple(head.feature_points.items()))
+
+
 def _head_fp_positions(head: HeadModel) -> dict[str, np.ndarray]:
     """``head.fp_positions()``, read-only and cached with the vertex array."""
     entry = _geometry_cache(head.vertices)
-    key = ("fp_positions", tuple((k, v.tobytes()) for k, v in head.pivots.items()),
-           tuple(head.feature_points.items()))
+    key = ("fp_positions", _annotation_key(head))
     if key not in entry:
         table = head.fp_positions()
         for v in table.values():

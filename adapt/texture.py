@@ -53,6 +53,8 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from mpeg4face.fap.arrays import is_frozen
+
 from .camera import Camera
 
 #: Facing at and above which a vertex takes the photo only.
@@ -149,17 +151,6 @@ def _normal_sums(v: np.ndarray, cols: np.ndarray, incidence: object) -> np.ndarr
 _FACE_DATA: dict[int, tuple] = {}
 
 
-def _frozen(a: np.ndarray) -> bool:
-    """Whether nothing can write to ``a``: it and every array it views are read-only."""
-    while not a.flags.writeable:
-        if a.base is None:
-            return True
-        if not isinstance(a.base, np.ndarray):
-            return False
-        a = a.base
-    return False
-
-
 def _face_data(faces: np.ndarray, n: int) -> tuple[np.ndarray, object]:
     """((3, m) intp vertex columns, (n, m) sparse vertex-face incidence) of the (m, 3) faces;
     cached for read-only face arrays (a head's), by identity."""
@@ -175,7 +166,7 @@ def _face_data(faces: np.ndarray, n: int) -> tuple[np.ndarray, object]:
     m = len(f)
     incidence = csr_matrix((np.ones(3 * m), (cols.reshape(-1), np.tile(np.arange(m), 3))),
                            shape=(n, m))
-    if isinstance(faces, np.ndarray) and _frozen(faces):
+    if isinstance(faces, np.ndarray) and is_frozen(faces):
         key = id(faces)
         _FACE_DATA[key] = (weakref.ref(faces), n, cols, incidence)
         weakref.finalize(faces, _FACE_DATA.pop, key, None)
